@@ -1,0 +1,1 @@
+//! The docking-station service. Built out by the log/dock and recognition issues.

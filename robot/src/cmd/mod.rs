@@ -1,0 +1,5 @@
+//! One module per `robot` subcommand: argument parsing and printing only; the work is elsewhere.
+
+pub mod plan;
+pub mod solve;
+pub mod synth;

@@ -1,0 +1,10 @@
+//! Placeholder until this command is built.
+
+/// Command-line arguments.
+#[derive(clap::Args, Debug)]
+pub struct Args {}
+
+/// Runs the command.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("not built yet")
+}

@@ -1,0 +1,44 @@
+//! The `robot` command: store-map tools and the tour planner (later: probes, the control loop).
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "robot",
+    version,
+    about = "Shelf-scanning robot: map tools, tour planner"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Store-map tools.
+    Map {
+        #[command(subcommand)]
+        command: MapCommand,
+    },
+    /// Plan the tour that photographs every shelf side: map → shelves → segments → optimal tour.
+    Plan(robot::cmd::plan::Args),
+    /// Solve a TSPLIB instance (ATSP or TSP) and report the tour length and its lower bound.
+    Solve(robot::cmd::solve::Args),
+}
+
+#[derive(Subcommand)]
+enum MapCommand {
+    /// Write a synthetic drugstore map (ROS PGM + YAML) and its ground-truth shelves.
+    Synth(robot::cmd::synth::Args),
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Map {
+            command: MapCommand::Synth(a),
+        } => robot::cmd::synth::run(a),
+        Command::Plan(a) => robot::cmd::plan::run(a),
+        Command::Solve(a) => robot::cmd::solve::run(a),
+    }
+}

@@ -1,0 +1,2 @@
+//! Tour planning (paper IV-A): shelves from the occupancy map, the shelf-side segments the camera
+//! must see, travel costs between them, the tour, waypoints, and the plan's outputs.
