@@ -1,0 +1,1 @@
+//! Travel costs: shortest collision-free paths on the map inflated by the robot radius.

@@ -1,0 +1,1 @@
+//! Shelf extraction from the occupancy grid (paper IV-A-2, Fig. 6).
