@@ -12,3 +12,4 @@ pub mod geometry;
 pub mod map;
 #[cfg(feature = "std")]
 pub mod map_io;
+pub mod tour;

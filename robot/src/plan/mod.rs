@@ -3,5 +3,7 @@
 
 pub mod clearance;
 pub mod costs;
+pub mod render;
 pub mod segments;
 pub mod shelves;
+pub mod waypoints;
