@@ -3,7 +3,9 @@
 
 pub mod clearance;
 pub mod costs;
+
 pub mod render;
+pub mod report;
 pub mod segments;
 pub mod shelves;
 pub mod waypoints;
