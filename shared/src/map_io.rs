@@ -1,13 +1,25 @@
 //! ROS `map_server` maps: a YAML description plus a PGM/PNG image, read and written exactly as
 //! map_server interprets them.
 //!
-//! Interpretation (ROS1 `map_server/image_loader.cpp`, mirrored by Nav2): the channels of a pixel
-//! are averaged (alpha excluded), `p = (255 − v)/255` (or `v/255` when `negate`); `p >
-//! occupied_thresh` is occupied, `p < free_thresh` free, anything else unknown in `trinary` mode.
-//! In `scale` mode the in-between values are kept as 1‥99 in [`RosMap::values`] and become
-//! [`Cell::Unknown`] in the tri-state grid, as do fully transparent pixels. In `raw` mode the pixel
-//! value is the occupancy percentage itself (0‥100, anything else unknown). Image row 0 is the
-//! top of the map (largest y).
+//! Interpretation (ROS1 `map_server/src/image_loader.cpp`; Nav2's `nav2_map_server/map_io.cpp`
+//! agrees except where noted):
+//! - The colour channels of a pixel are averaged. In `trinary` mode an alpha channel is averaged
+//!   in with them (both implementations keep this "to preserve existing behavior"), so a
+//!   grey+alpha pixel counts as `(3·grey + alpha)/4`; other modes ignore alpha.
+//! - `negate` replaces the average `v` by `max − v`; then `p = (max − v)/max` (`max` is 255, or
+//!   65535 for 16-bit images, which Nav2 reads at full depth).
+//! - `p > occupied_thresh` is occupied, `p < free_thresh` free, anything else unknown. In `scale`
+//!   mode the in-between values become `1 + 98·ratio` (ROS1; Nav2 rounds `100·ratio`) in
+//!   [`RosMap::values`] and [`Cell::Unknown`] in the tri-state grid, as do in-between pixels
+//!   that are fully transparent.
+//! - In `raw` mode the (negated) average, truncated to an integer on the 0‥255 scale, is the
+//!   occupancy percentage itself; values above 100 are unknown (Nav2's rule; ROS1 lets them wrap).
+//!   The tri-state grid applies the thresholds to `value/100`.
+//! - Image row 0 is the top of the map (largest y); `origin` is the pose of the lower-left cell.
+//!
+//! The YAML keys `image`, `resolution`, `origin`, `negate`, `occupied_thresh` and `free_thresh`
+//! are required, as in both implementations; `mode` defaults to `trinary`. Beyond map_server,
+//! the thresholds must lie in [0, 1] with `free_thresh ≤ occupied_thresh`.
 
 use crate::geometry::Pose2;
 use crate::map::{Cell, OccupancyGrid};
@@ -15,6 +27,7 @@ use alloc::string::{String, ToString};
 use alloc::vec::Vec;
 use std::fs;
 use std::path::{Path, PathBuf};
+use yaml_rust2::Yaml;
 
 /// Why a map could not be loaded or saved. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
@@ -24,7 +37,12 @@ pub enum MapError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: not valid YAML: {msg}")]
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: not a valid map description: {msg}")]
     Yaml { path: PathBuf, msg: String },
     #[error("{path}: missing required key `{key}`")]
     MissingKey { path: PathBuf, key: &'static str },
@@ -33,6 +51,12 @@ pub enum MapError {
         path: PathBuf,
         key: &'static str,
         msg: String,
+    },
+    #[error("{path}: cannot read the map image named in {yaml}: {source}")]
+    ImageIo {
+        path: PathBuf,
+        yaml: PathBuf,
+        source: std::io::Error,
     },
     #[error("{path}: bad map image: {msg}")]
     Image { path: PathBuf, msg: String },
@@ -71,7 +95,7 @@ pub struct RosMap {
     pub image_path: PathBuf,
 }
 
-/// Loads `yaml_path` and the image it names (relative to the YAML's folder).
+/// Loads `yaml_path` and the image it names (relative to the YAML's folder unless absolute).
 pub fn load_ros_map(yaml_path: &Path) -> Result<RosMap, MapError> {
     let text = fs::read_to_string(yaml_path).map_err(|source| MapError::Io {
         path: yaml_path.to_path_buf(),
@@ -82,7 +106,12 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<RosMap, MapError> {
         .parent()
         .unwrap_or_else(|| Path::new("."))
         .join(&meta.image);
-    let (grid, values) = load_image(&image_path, &meta)?;
+    let bytes = fs::read(&image_path).map_err(|source| MapError::ImageIo {
+        path: image_path.clone(),
+        yaml: yaml_path.to_path_buf(),
+        source,
+    })?;
+    let (grid, values) = decode_map_image(&image_path, &bytes, &meta)?;
     Ok(RosMap {
         grid,
         values,
@@ -91,134 +120,65 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<RosMap, MapError> {
     })
 }
 
+/// The keys map_server insists on, listed in errors about an empty description.
+const REQUIRED_KEYS: &str = "image, resolution, origin, negate, occupied_thresh, free_thresh";
+
 /// Parses the YAML description (exposed for tests and tools that only need the metadata).
 pub fn parse_meta(path: &Path, text: &str) -> Result<MapMeta, MapError> {
-    use yaml_rust2::{Yaml, YamlLoader};
-    let p = || path.to_path_buf();
-    let docs = YamlLoader::load_from_str(text).map_err(|e| MapError::Yaml {
-        path: p(),
-        msg: e.to_string(),
-    })?;
-    let doc = match docs.into_iter().next() {
-        Some(d @ Yaml::Hash(_)) => d,
-        _ => {
-            return Err(MapError::Yaml {
-                path: p(),
-                msg: "expected a mapping of keys".into(),
-            })
-        }
-    };
-    let get = |key: &'static str| -> Option<&Yaml> {
-        match &doc[key] {
-            Yaml::BadValue | Yaml::Null => None,
-            v => Some(v),
-        }
-    };
-    let number = |key: &'static str, v: &Yaml| -> Result<f64, MapError> {
-        let x = match v {
-            Yaml::Real(s) => s.parse::<f64>().ok(),
-            Yaml::Integer(i) => Some(*i as f64),
-            _ => None,
-        };
-        match x {
-            Some(x) if x.is_finite() => Ok(x),
-            _ => Err(MapError::BadValue {
-                path: p(),
-                key,
-                msg: std::format!("expected a number, found {}", describe(v)),
-            }),
-        }
-    };
-    let required = |key: &'static str| get(key).ok_or(MapError::MissingKey { path: p(), key });
+    let keys = MetaKeys::parse(path, text)?;
 
-    let image = match required("image")? {
+    let image = match keys.required("image")? {
         Yaml::String(s) if !s.is_empty() => s.clone(),
-        v => {
-            return Err(MapError::BadValue {
-                path: p(),
-                key: "image",
-                msg: std::format!("expected a file name, found {}", describe(v)),
-            })
-        }
+        v => return Err(keys.bad("image", "expected a file name", v)),
     };
-    let resolution = number("resolution", required("resolution")?)?;
+    let resolution = keys.number("resolution", keys.required("resolution")?)?;
     if resolution <= 0.0 {
-        return Err(MapError::BadValue {
-            path: p(),
-            key: "resolution",
-            msg: std::format!("must be positive, found {resolution}"),
-        });
+        return Err(keys.bad_msg(
+            "resolution",
+            std::format!("must be positive (metres per cell), found {resolution}"),
+        ));
     }
-    let origin = match required("origin")? {
+    let origin = match keys.required("origin")? {
         Yaml::Array(a) if a.len() == 3 => Pose2::new(
-            number("origin", &a[0])?,
-            number("origin", &a[1])?,
-            number("origin", &a[2])?,
+            keys.number("origin", &a[0])?,
+            keys.number("origin", &a[1])?,
+            keys.number("origin", &a[2])?,
         ),
-        v => {
-            return Err(MapError::BadValue {
-                path: p(),
-                key: "origin",
-                msg: std::format!("expected [x, y, yaw], found {}", describe(v)),
-            })
-        }
+        v => return Err(keys.bad("origin", "expected [x, y, yaw] (three numbers)", v)),
     };
-    let negate = match get("negate") {
-        None => false,
-        Some(Yaml::Integer(0)) | Some(Yaml::Boolean(false)) => false,
-        Some(Yaml::Integer(1)) | Some(Yaml::Boolean(true)) => true,
-        Some(v) => {
-            return Err(MapError::BadValue {
-                path: p(),
-                key: "negate",
-                msg: std::format!("expected 0 or 1, found {}", describe(v)),
-            })
-        }
+    // map_server reads `negate` as an integer (non-zero is true); Nav2 also takes a boolean.
+    let negate = match keys.required("negate")? {
+        Yaml::Integer(i) => *i != 0,
+        Yaml::Boolean(b) => *b,
+        Yaml::String(s) if s.trim().parse::<i64>().is_ok() => s.trim() != "0",
+        v => return Err(keys.bad("negate", "expected 0 or 1", v)),
     };
-    let occupied_thresh = number("occupied_thresh", required("occupied_thresh")?)?;
-    let free_thresh = number("free_thresh", required("free_thresh")?)?;
+    let occupied_thresh = keys.number("occupied_thresh", keys.required("occupied_thresh")?)?;
+    let free_thresh = keys.number("free_thresh", keys.required("free_thresh")?)?;
     for (key, v) in [
         ("occupied_thresh", occupied_thresh),
         ("free_thresh", free_thresh),
     ] {
         if !(0.0..=1.0).contains(&v) {
-            return Err(MapError::BadValue {
-                path: p(),
-                key,
-                msg: std::format!("must be within [0, 1], found {v}"),
-            });
+            return Err(keys.bad_msg(key, std::format!("must be within [0, 1], found {v}")));
         }
     }
     if free_thresh > occupied_thresh {
-        return Err(MapError::BadValue {
-            path: p(),
-            key: "free_thresh",
-            msg: std::format!(
-                "free_thresh {free_thresh} is above occupied_thresh {occupied_thresh}"
-            ),
-        });
+        return Err(keys.bad_msg(
+            "free_thresh",
+            std::format!("free_thresh {free_thresh} is above occupied_thresh {occupied_thresh}"),
+        ));
     }
-    let mode = match get("mode") {
+    let mode_msg = "expected trinary, scale or raw";
+    let mode = match keys.optional("mode")? {
         None => MapMode::Trinary,
         Some(Yaml::String(s)) => match s.as_str() {
             "trinary" => MapMode::Trinary,
             "scale" => MapMode::Scale,
             "raw" => MapMode::Raw,
-            other => {
-                return Err(MapError::BadValue {
-                    path: p(),
-                    key: "mode",
-                    msg: std::format!("expected trinary, scale or raw, found `{other}`"),
-                })
-            }
+            _ => return Err(keys.bad_msg("mode", std::format!("{mode_msg}, found `{s}`"))),
         },
-        Some(v) => {
-            return Err(MapError::BadValue {
-                path: p(),
-                key: "mode",
-                msg: std::format!("expected trinary, scale or raw, found {}", describe(v)),
-            })
-        }
+        Some(v) => return Err(keys.bad("mode", mode_msg, v)),
     };
     Ok(MapMeta {
         image,
@@ -231,9 +191,79 @@ pub fn parse_meta(path: &Path, text: &str) -> Result<MapMeta, MapError> {
     })
 }
 
-fn describe(v: &yaml_rust2::Yaml) -> String {
-    use yaml_rust2::Yaml;
+/// The top-level mapping of a map description, with error helpers that name the file.
+struct MetaKeys<'a> {
+    path: &'a Path,
+    hash: yaml_rust2::yaml::Hash,
+}
+
+impl<'a> MetaKeys<'a> {
+    fn parse(path: &'a Path, text: &str) -> Result<Self, MapError> {
+        let yaml_err = |msg: String| MapError::Yaml {
+            path: path.to_path_buf(),
+            msg,
+        };
+        let docs =
+            yaml_rust2::YamlLoader::load_from_str(text).map_err(|e| yaml_err(e.to_string()))?;
+        match docs.into_iter().next() {
+            Some(Yaml::Hash(hash)) => Ok(Self { path, hash }),
+            None | Some(Yaml::Null) => Err(yaml_err(std::format!(
+                "the file is empty; expected a mapping with the keys {REQUIRED_KEYS}"
+            ))),
+            Some(other) => Err(yaml_err(std::format!(
+                "expected a mapping with the keys {REQUIRED_KEYS}, found {}",
+                describe(&other)
+            ))),
+        }
+    }
+
+    /// `None` when the key is absent; a key written without a value is an error.
+    fn optional(&self, key: &'static str) -> Result<Option<&Yaml>, MapError> {
+        match self.hash.get(&Yaml::String(key.into())) {
+            None => Ok(None),
+            Some(Yaml::Null) => Err(self.bad_msg(key, "the key has no value".into())),
+            Some(v) => Ok(Some(v)),
+        }
+    }
+
+    fn required(&self, key: &'static str) -> Result<&Yaml, MapError> {
+        self.optional(key)?.ok_or(MapError::MissingKey {
+            path: self.path.to_path_buf(),
+            key,
+        })
+    }
+
+    /// A finite number; quoted numbers are accepted as yaml-cpp (map_server's parser) does.
+    fn number(&self, key: &'static str, v: &Yaml) -> Result<f64, MapError> {
+        let x = match v {
+            Yaml::Real(_) => v.as_f64(),
+            Yaml::Integer(i) => Some(*i as f64),
+            Yaml::String(s) => s.trim().parse::<f64>().ok(),
+            _ => None,
+        };
+        match x {
+            Some(x) if x.is_finite() => Ok(x),
+            Some(_) => Err(self.bad(key, "expected a finite number", v)),
+            None => Err(self.bad(key, "expected a number", v)),
+        }
+    }
+
+    fn bad(&self, key: &'static str, expected: &str, found: &Yaml) -> MapError {
+        self.bad_msg(key, std::format!("{expected}, found {}", describe(found)))
+    }
+
+    fn bad_msg(&self, key: &'static str, msg: String) -> MapError {
+        MapError::BadValue {
+            path: self.path.to_path_buf(),
+            key,
+            msg,
+        }
+    }
+}
+
+fn describe(v: &Yaml) -> String {
     match v {
+        Yaml::String(s) if s.is_empty() => "an empty string".into(),
         Yaml::Real(s) | Yaml::String(s) => std::format!("`{s}`"),
         Yaml::Integer(i) => std::format!("`{i}`"),
         Yaml::Boolean(b) => std::format!("`{b}`"),
@@ -243,87 +273,114 @@ fn describe(v: &yaml_rust2::Yaml) -> String {
     }
 }
 
-fn load_image(path: &Path, meta: &MapMeta) -> Result<(OccupancyGrid, Vec<i8>), MapError> {
+/// Decodes the image bytes read from `path` and classifies every pixel per `meta`.
+fn decode_map_image(
+    path: &Path,
+    bytes: &[u8],
+    meta: &MapMeta,
+) -> Result<(OccupancyGrid, Vec<i8>), MapError> {
     let err = |msg: String| MapError::Image {
         path: path.to_path_buf(),
         msg,
     };
-    let bytes = fs::read(path).map_err(|source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let img = image::ImageReader::new(std::io::Cursor::new(bytes))
-        .with_guessed_format()
-        .map_err(|e| err(e.to_string()))?
+    if bytes.is_empty() {
+        return Err(err("the file is empty".into()));
+    }
+    let format = match image::guess_format(bytes) {
+        Ok(f @ (image::ImageFormat::Png | image::ImageFormat::Pnm)) => f,
+        Ok(other) => {
+            return Err(err(std::format!(
+                "is a {other:?} image; only PGM/PNM and PNG maps are supported"
+            )))
+        }
+        Err(_) => {
+            return Err(err(
+                "not a PGM or PNG image (unrecognised file signature)".into()
+            ))
+        }
+    };
+    let img = image::ImageReader::with_format(std::io::Cursor::new(bytes), format)
         .decode()
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| match e {
+            image::ImageError::IoError(io) if io.kind() == std::io::ErrorKind::UnexpectedEof => {
+                err("cannot decode: the file is truncated (it ends before the last pixel)".into())
+            }
+            e => err(std::format!("cannot decode (corrupt?): {e}")),
+        })?;
     let (w, h) = (img.width() as usize, img.height() as usize);
     if w == 0 || h == 0 {
-        return Err(err("image has no pixels".into()));
+        return Err(err("the image has no pixels".into()));
     }
-    // Work in 16 bits so 16-bit PGMs keep their precision; `to_luma_alpha16` averages channels
-    // by luminance weights, which is not what map_server does, so average by hand.
-    let color = img.color();
-    let has_alpha = color.has_alpha();
-    let channels = color.channel_count() as usize;
-    let colour_channels = if has_alpha { channels - 1 } else { channels };
-    let raw = img.to_rgba16();
+    let has_alpha = img.color().has_alpha();
+    // Keep 8-bit images on the 0‥255 scale so the arithmetic is map_server's to the last bit.
+    let eight_bit = img.color().bytes_per_pixel() == img.color().channel_count();
+    let (pixels, max): (Vec<[u32; 4]>, f64) = if eight_bit {
+        let rgba = img.to_rgba8();
+        (rgba.pixels().map(|p| p.0.map(u32::from)).collect(), 255.0)
+    } else {
+        let rgba = img.to_rgba16();
+        (rgba.pixels().map(|p| p.0.map(u32::from)).collect(), 65535.0)
+    };
     let mut cells = Vec::with_capacity(w * h);
     let mut values = Vec::with_capacity(w * h);
-    // Bottom row (largest image row) first.
-    for row in (0..h).rev() {
-        for col in 0..w {
-            let px = raw.get_pixel(col as u32, row as u32).0;
-            let sum: f64 = px[..colour_channels.min(3)]
-                .iter()
-                .map(|&c| c as f64 / 65535.0)
-                .sum();
-            let mut f = sum / colour_channels.min(3) as f64;
+    // Bottom image row (largest row index) first.
+    for row in pixels.chunks_exact(w).rev() {
+        for &[r, g, b, a] in row {
+            let with_alpha = has_alpha && meta.mode == MapMode::Trinary;
+            let (sum, n) = if with_alpha {
+                (r + g + b + a, 4.0)
+            } else {
+                (r + g + b, 3.0)
+            };
+            let mut avg = sum as f64 / n;
             if meta.negate {
-                f = 1.0 - f;
+                avg = max - avg;
             }
-            let transparent = has_alpha && px[3] == 0;
-            let (cell, value) = classify(f, transparent, meta);
+            let (cell, value) = classify(avg, max, has_alpha && a == 0, meta);
             cells.push(cell);
             values.push(value);
         }
     }
     let grid = OccupancyGrid::from_cells(w, h, meta.resolution, meta.origin, cells)
-        .ok_or_else(|| err("pixel count does not match the size".into()))?;
+        .ok_or_else(|| err("pixel count does not match the image size".into()))?;
     Ok((grid, values))
 }
 
-/// `f` is the pixel's brightness in [0, 1] after `negate`.
-fn classify(f: f64, transparent: bool, meta: &MapMeta) -> (Cell, i8) {
+/// `avg` is the pixel's channel average after `negate`, on the scale `0‥max`.
+fn classify(avg: f64, max: f64, transparent: bool, meta: &MapMeta) -> (Cell, i8) {
+    let thresholds = |p: f64| {
+        if p > meta.occupied_thresh {
+            Some(Cell::Occupied)
+        } else if p < meta.free_thresh {
+            Some(Cell::Free)
+        } else {
+            None
+        }
+    };
     if meta.mode == MapMode::Raw {
-        let v = libm::round(f * 255.0) as i64;
+        let v = libm::trunc(avg * 255.0 / max) as i64;
         return match v {
-            0..=100 => {
-                let p = v as f64 / 100.0;
-                let cell = if p > meta.occupied_thresh {
-                    Cell::Occupied
-                } else if p < meta.free_thresh {
-                    Cell::Free
-                } else {
-                    Cell::Unknown
-                };
-                (cell, v as i8)
-            }
+            0..=100 => (
+                thresholds(v as f64 / 100.0).unwrap_or(Cell::Unknown),
+                v as i8,
+            ),
             _ => (Cell::Unknown, -1),
         };
     }
-    // Quantise to map_server's 8-bit scale so thresholds fall exactly where its do.
-    let v8 = libm::round(f * 255.0);
-    let p = (255.0 - v8) / 255.0;
-    if p > meta.occupied_thresh {
-        (Cell::Occupied, 100)
-    } else if p < meta.free_thresh {
-        (Cell::Free, 0)
-    } else if meta.mode == MapMode::Trinary || transparent {
-        (Cell::Unknown, -1)
-    } else {
-        let ratio = (p - meta.free_thresh) / (meta.occupied_thresh - meta.free_thresh);
-        (Cell::Unknown, (1.0 + 98.0 * ratio) as i8)
+    let p = (max - avg) / max;
+    match thresholds(p) {
+        Some(Cell::Occupied) => (Cell::Occupied, 100),
+        Some(_) => (Cell::Free, 0),
+        None if meta.mode == MapMode::Trinary || transparent => (Cell::Unknown, -1),
+        None => {
+            let span = meta.occupied_thresh - meta.free_thresh;
+            let ratio = if span > 0.0 {
+                (p - meta.free_thresh) / span
+            } else {
+                0.0
+            };
+            (Cell::Unknown, (1.0 + 98.0 * ratio) as i8)
+        }
     }
 }
 
@@ -332,7 +389,7 @@ fn classify(f: f64, transparent: bool, meta: &MapMeta) -> (Cell, i8) {
 pub fn save_ros_map(grid: &OccupancyGrid, dir: &Path, stem: &str) -> Result<PathBuf, MapError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| MapError::Io { path, source }
+        move |source| MapError::Write { path, source }
     };
     fs::create_dir_all(dir).map_err(io(dir))?;
     let pgm_path = dir.join(std::format!("{stem}.pgm"));
