@@ -115,7 +115,7 @@ pub struct Planner<'a> {
     grid: &'a OccupancyGrid,
     map_name: String,
     params: PlanParams,
-    clearance: Clearance,
+    clearance: &'a Clearance,
     shelves: Vec<Shelf>,
     graph: TravelGraph<'a>,
     pub extract_seconds: f64,
@@ -138,7 +138,7 @@ impl<'a> Planner<'a> {
         Ok(Self {
             grid,
             map_name: map_name.to_string(),
-            clearance: clearance.clone(),
+            clearance,
             shelves,
             graph,
             params,
@@ -156,7 +156,7 @@ impl<'a> Planner<'a> {
             mode,
             ..self.params.segments.clone()
         };
-        shelf_segments(self.grid, &self.clearance, &self.shelves, &p)
+        shelf_segments(self.grid, self.clearance, &self.shelves, &p)
     }
 
     /// The dock: the given pose (checked), or the traversable cell nearest the map origin (0, 0)
@@ -178,7 +178,7 @@ impl<'a> Planner<'a> {
                 rule: "--dock on the command line".into(),
             });
         }
-        let labels = free_regions(&self.clearance, r);
+        let labels = free_regions(self.clearance, r);
         let mut votes = std::collections::BTreeMap::<u32, usize>::new();
         for s in segments {
             if let Some(&p) = s.points.first() {
