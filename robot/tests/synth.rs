@@ -32,6 +32,8 @@ fn variety() -> Vec<SynthParams> {
         (45.0, 32.0, 12, 0.05),
         (24.0, 16.0, 7, 0.03),
         (20.0, 30.0, 5, 0.05),
+        // As many aisles as fit: every aisle squeezed towards 1.5 m.
+        (30.0, 20.0, 12, 0.05),
     ] {
         for slam in [false, true] {
             out.push(SynthParams {
@@ -550,6 +552,13 @@ fn bad_parameters_are_refused_with_a_reason() {
                 ..d.clone()
             },
             "40 aisles",
+        ),
+        (
+            SynthParams {
+                aisles: usize::MAX,
+                ..d.clone()
+            },
+            "at most 12 fit",
         ),
         (
             SynthParams {

@@ -178,6 +178,20 @@ pub(crate) fn plan(p: &SynthParams, rng: &mut ChaCha8Rng) -> Result<Layout, Synt
     let gy1 = back_face - back_aisle;
 
     // Left to right: wall shelving, then aisle, gondola, aisle, …, aisle, wall shelving.
+    let too_many = |needed_m: f64| {
+        let fit = (interior.width() as f64 * p.resolution - 0.8 + 0.9) / (MIN_AISLE_M + 0.9);
+        SynthError::DoesNotFit(format!(
+            "{} aisles need at least {needed_m:.2} m of width but the store is {:.2} m wide; at \
+             most {} fit",
+            p.aisles,
+            p.width_m,
+            fit.floor().max(0.0)
+        ))
+    };
+    // Every aisle takes at least 1.5 m: refuse absurd counts before allocating for them.
+    if p.aisles as f64 * MIN_AISLE_M > p.width_m {
+        return Err(too_many(p.aisles as f64 * MIN_AISLE_M));
+    }
     let gondolas = p.aisles.saturating_sub(1);
     let mut xs = Vec::with_capacity(2 * p.aisles + 1);
     xs.push(Flex::new(c.draw(rng, 0.4, 0.6), c.round(0.4)));
@@ -189,16 +203,8 @@ pub(crate) fn plan(p: &SynthParams, rng: &mut ChaCha8Rng) -> Result<Layout, Synt
     }
     xs.push(Flex::new(c.draw(rng, 0.4, 0.6), c.round(0.4)));
     if !shrink_to_fit(&mut xs, interior.width()) {
-        let per_aisle = MIN_AISLE_M + 0.9;
-        let fit = ((interior.width() as f64 * p.resolution - 0.8 + 0.9) / per_aisle).floor();
-        return Err(SynthError::DoesNotFit(format!(
-            "{} aisles need at least {:.2} m of width but the store is {:.2} m wide; at most {} \
-             fit",
-            p.aisles,
-            (xs.iter().map(|f| f.min).sum::<i64>() + 2 * wall) as f64 * p.resolution,
-            p.width_m,
-            fit.max(0.0)
-        )));
+        let needed = xs.iter().map(|f| f.min).sum::<i64>() + 2 * wall;
+        return Err(too_many(needed as f64 * p.resolution));
     }
     // Spare width widens the aisles up to 2.4 m, then becomes open floor on one side.
     let mut slack = interior.width() - xs.iter().map(|f| f.len).sum::<i64>();
