@@ -11,7 +11,8 @@
 //! - `p > occupied_thresh` is occupied, `p < free_thresh` free, anything else unknown. In `scale`
 //!   mode the in-between values become `1 + 98·ratio` (ROS1; Nav2 rounds `100·ratio`) in
 //!   [`RosMap::values`] and [`Cell::Unknown`] in the tri-state grid, as do in-between pixels
-//!   that are fully transparent.
+//!   that are fully transparent. (ROS1 takes an RGB image's blue channel for its alpha there;
+//!   like Nav2, only a real alpha channel counts here.)
 //! - In `raw` mode the (negated) average, truncated to an integer on the 0‥255 scale, is the
 //!   occupancy percentage itself; values above 100 are unknown (Nav2's rule; ROS1 lets them wrap).
 //!   The tri-state grid applies the thresholds to `value/100`.
