@@ -1,13 +1,57 @@
-//! Minimum-cost spanning arborescence (Chu–Liu/Edmonds) on a dense matrix in O(n²): cycles are
-//! contracted one at a time as a path of cheapest in-arcs runs into itself (Tarjan's order),
-//! so each contraction only merges the rows of the cycle's members. The contraction also yields
-//! the LP duals, which give each arc a reduced cost: a valid lower bound on the extra cost of
-//! forcing it in. The Held–Karp bound for the ATSP minimises over these arborescences.
+//! Minimum-cost spanning arborescence (Chu–Liu/Edmonds): cycles are contracted one at a time
+//! as a path of cheapest in-arcs runs into itself (Tarjan's order), so a contraction only
+//! merges the in-arc lists of the cycle's members. The contraction also yields the LP duals,
+//! which give each arc a reduced cost: a valid lower bound on the extra cost of forcing it in.
+//! The Held–Karp bound for the ATSP minimises over these arborescences.
 //!
-//! Matrices here are head-major: `inc[v * n + u]` is the cost of the arc `u → v`, so finding
-//! the cheapest arc into a node reads contiguous memory. `f64::INFINITY` marks forbidden arcs.
+//! The graph is given as in-arc lists (branch-and-bound removes most arcs), each arc's cost
+//! raised by a penalty on its tail: the Lagrangian multipliers.
 
 const NONE: usize = usize::MAX;
+
+/// In-arc lists: the arcs into `v` are `tails[start[v]..start[v + 1]]` with `costs` alike.
+#[derive(Default, Clone)]
+pub struct Graph {
+    pub start: Vec<usize>,
+    pub tails: Vec<u32>,
+    pub costs: Vec<f64>,
+}
+
+impl Graph {
+    /// Builds the lists from a head-major dense matrix, `INFINITY` meaning no arc.
+    pub fn load_dense(&mut self, n: usize, inc: &[f64]) {
+        self.start.clear();
+        self.tails.clear();
+        self.costs.clear();
+        for v in 0..n {
+            self.start.push(self.tails.len());
+            for (u, &c) in inc[v * n..(v + 1) * n].iter().enumerate() {
+                if u != v && c.is_finite() {
+                    self.tails.push(u as u32);
+                    self.costs.push(c);
+                }
+            }
+        }
+        self.start.push(self.tails.len());
+    }
+
+    pub fn n(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// Arc indices into `v`.
+    pub fn arcs_into(&self, v: usize) -> std::ops::Range<usize> {
+        self.start[v]..self.start[v + 1]
+    }
+}
+
+/// An arc of a contracted super node's list: index in the graph, original head, reduced cost.
+#[derive(Clone, Copy)]
+struct Entry {
+    arc: u32,
+    head: u32,
+    cost: f64,
+}
 
 /// Reusable buffers; also holds the result and the duals of the last [`Workspace::solve`].
 ///
@@ -18,11 +62,11 @@ pub struct Workspace {
     n: usize,
     /// `parent[v]`: tail of the arc into `v` of the last arborescence (`parent[root]` unused).
     pub parent: Vec<usize>,
-    /// In-rows of contracted super nodes (`rows[(s - n) * n + u]`, reduced costs from
-    /// original tail `u`) and the original head each entry enters.
-    rows: Vec<f64>,
-    heads: Vec<u32>,
-    /// Per super node: dual, cheapest in-arc (original tail and head), enclosing cycle.
+    /// In-lists of contracted super nodes: `pool[lists[s - n].0..lists[s - n].1]`.
+    pool: Vec<Entry>,
+    lists: Vec<(usize, usize)>,
+    /// Per super node: dual, cheapest in-arc (index in the graph, original head), enclosing
+    /// cycle.
     y: Vec<f64>,
     tail: Vec<usize>,
     head: Vec<usize>,
@@ -32,6 +76,8 @@ pub struct Workspace {
     state: Vec<u8>,
     path: Vec<usize>,
     arc: Vec<(usize, usize)>,
+    chain: Vec<(usize, f64)>,
+    mark: Vec<usize>,
 }
 
 const FRESH: u8 = 0;
@@ -39,14 +85,15 @@ const ON_PATH: u8 = 1;
 const DONE: u8 = 2;
 
 impl Workspace {
-    /// Minimum arborescence rooted at `root` of the `n`-node head-major matrix `inc`, or
-    /// `None` when some node cannot be reached by finite arcs.
-    pub fn solve(&mut self, n: usize, root: usize, inc: &[f64]) -> Option<f64> {
+    /// Minimum arborescence rooted at `root` of `g` with arc costs `cost + pen[tail]`, or
+    /// `None` when some node cannot be reached.
+    pub fn solve(&mut self, g: &Graph, pen: &[f64], root: usize) -> Option<f64> {
+        let n = g.n();
         self.n = n;
         self.parent.clear();
         self.parent.resize(n, root);
-        self.rows.clear();
-        self.heads.clear();
+        self.pool.clear();
+        self.lists.clear();
         for v in [&mut self.tail, &mut self.head, &mut self.up] {
             v.clear();
             v.resize(n, NONE);
@@ -58,26 +105,26 @@ impl Workspace {
         self.state.clear();
         self.state.resize(n, FRESH);
         self.state[root] = DONE;
-        for start in 0..n {
-            if self.state[self.top[start]] != FRESH {
+        for first in 0..n {
+            if self.state[self.top[first]] != FRESH {
                 continue;
             }
             self.path.clear();
-            let mut cur = self.top[start];
+            let mut cur = self.top[first];
             loop {
                 self.state[cur] = ON_PATH;
                 self.path.push(cur);
-                let (cost, u) = self.cheapest_in(cur, inc);
-                if u == NONE {
+                let (cost, k, h) = self.cheapest_in(cur, g, pen);
+                if k == NONE {
                     return None;
                 }
                 self.y[cur] = cost;
-                self.tail[cur] = u;
-                self.head[cur] = self.head_of(cur, u);
-                let next = self.top[u];
+                self.tail[cur] = k;
+                self.head[cur] = h;
+                let next = self.top[g.tails[k] as usize];
                 match self.state[next] {
                     DONE => break,
-                    ON_PATH => cur = self.contract(next, inc),
+                    ON_PATH => cur = self.contract(next, g, pen),
                     _ => cur = next,
                 }
             }
@@ -85,86 +132,98 @@ impl Workspace {
                 self.state[s] = DONE;
             }
         }
-        self.expand(root);
+        self.expand(g, root);
         let mut value = 0.0;
         for v in 0..n {
             if v != root {
-                value += inc[v * n + self.parent[v]];
+                let k = self.arc[v].0;
+                value += g.costs[k] + pen[g.tails[k] as usize];
             }
         }
         Some(value)
     }
 
-    fn row<'a>(&'a self, s: usize, inc: &'a [f64]) -> &'a [f64] {
-        let n = self.n;
-        if s < n {
-            &inc[s * n..(s + 1) * n]
-        } else {
-            &self.rows[(s - n) * n..(s - n + 1) * n]
-        }
-    }
-
-    fn head_of(&self, s: usize, u: usize) -> usize {
-        if s < self.n {
-            s
-        } else {
-            self.heads[(s - self.n) * self.n + u] as usize
-        }
-    }
-
-    /// Cheapest arc into super node `s` from outside it: (reduced cost, original tail).
-    fn cheapest_in(&self, s: usize, inc: &[f64]) -> (f64, usize) {
-        let row = self.row(s, inc);
+    /// Cheapest arc into super node `s` from outside it: (reduced cost, arc index, head).
+    fn cheapest_in(&self, s: usize, g: &Graph, pen: &[f64]) -> (f64, usize, usize) {
         let mut best = f64::INFINITY;
-        let mut arg = NONE;
-        for (u, &c) in row.iter().enumerate() {
-            if c < best && self.top[u] != s {
-                best = c;
-                arg = u;
+        let (mut arg, mut head) = (NONE, NONE);
+        if s < self.n {
+            for k in g.arcs_into(s) {
+                let u = g.tails[k] as usize;
+                let c = g.costs[k] + pen[u];
+                if c < best && self.top[u] != s {
+                    best = c;
+                    arg = k;
+                }
+            }
+            head = s;
+        } else {
+            let (a, b) = self.lists[s - self.n];
+            for e in &self.pool[a..b] {
+                if e.cost < best && self.top[g.tails[e.arc as usize] as usize] != s {
+                    best = e.cost;
+                    arg = e.arc as usize;
+                    head = e.head as usize;
+                }
             }
         }
-        (best, arg)
+        (best, arg, head)
     }
 
     /// Merges the cycle `from → … → end of path` into a new super node and returns it.
-    fn contract(&mut self, from: usize, inc: &[f64]) -> usize {
+    fn contract(&mut self, from: usize, g: &Graph, pen: &[f64]) -> usize {
         let n = self.n;
         let c = self.y.len();
         let pos = self.path.iter().rposition(|&s| s == from).unwrap_or(0);
         let members: Vec<usize> = self.path.drain(pos..).collect();
-        let mut row = vec![f64::INFINITY; n];
-        let mut hd = vec![0u32; n];
         for &w in &members {
-            let yw = self.y[w];
-            let src = self.row(w, inc);
-            for u in 0..n {
-                let r = src[u] - yw;
-                if r < row[u] {
-                    row[u] = r;
-                    hd[u] = self.head_of(w, u) as u32;
-                }
-            }
             self.up[w] = c;
         }
-        self.rows.extend_from_slice(&row);
-        self.heads.extend_from_slice(&hd);
+        for t in self.top.iter_mut() {
+            if *t != NONE && self.up[*t] == c {
+                *t = c;
+            }
+        }
+        let begin = self.pool.len();
+        for &w in &members {
+            let yw = self.y[w];
+            if w < n {
+                for k in g.arcs_into(w) {
+                    let u = g.tails[k] as usize;
+                    if self.top[u] != c {
+                        self.pool.push(Entry {
+                            arc: k as u32,
+                            head: w as u32,
+                            cost: g.costs[k] + pen[u] - yw,
+                        });
+                    }
+                }
+            } else {
+                let (a, b) = self.lists[w - n];
+                for k in a..b {
+                    let e = self.pool[k];
+                    if self.top[g.tails[e.arc as usize] as usize] != c {
+                        self.pool.push(Entry {
+                            cost: e.cost - yw,
+                            ..e
+                        });
+                    }
+                }
+            }
+        }
+        self.lists.push((begin, self.pool.len()));
         self.y.push(0.0);
         self.tail.push(NONE);
         self.head.push(NONE);
         self.up.push(NONE);
         self.state.push(FRESH);
-        for t in self.top.iter_mut() {
-            if self.up[*t] == c {
-                *t = c;
-            }
-        }
         c
     }
 
     /// Assigns each original node its in-arc: every super node starts with its own cheapest
     /// in-arc; going down from the outermost cycles, the member holding the head of the arc
     /// that enters a cycle takes that arc instead.
-    fn expand(&mut self, root: usize) {
+    fn expand(&mut self, g: &Graph, root: usize) {
         let total = self.y.len();
         self.arc.clear();
         self.arc
@@ -179,52 +238,48 @@ impl Workspace {
         }
         for v in 0..self.n {
             if v != root {
-                self.parent[v] = self.arc[v].0;
+                self.parent[v] = g.tails[self.arc[v].0] as usize;
             }
         }
     }
 
-    /// Reduced costs of every arc of the matrix of the last `solve` (head-major, like the
-    /// input): the input cost minus the duals of the super nodes the arc enters.
-    pub fn reduced_costs(&self, inc: &[f64], out: &mut Vec<f64>) {
+    /// Reduced costs of the arcs of `g` under the last `solve` (aligned with `g.costs`): the
+    /// penalised cost minus the duals of the super nodes the arc enters.
+    pub fn reduced_costs(&mut self, g: &Graph, pen: &[f64], out: &mut Vec<f64>) {
         let n = self.n;
         out.clear();
-        out.extend_from_slice(&inc[..n * n]);
-        // Ancestor chains: for each head v, walk up while the super node does not hold u.
-        let mut mark = vec![NONE; self.y.len()];
+        out.resize(g.costs.len(), 0.0);
+        self.mark.clear();
+        self.mark.resize(self.y.len(), NONE);
         for v in 0..n {
-            // Mark every ancestor of v with its cumulative dual from v upward.
-            let mut chain: Vec<(usize, f64)> = Vec::new();
+            // v's ancestors, each with the sum of the duals from v up to it.
+            self.chain.clear();
             let mut x = v;
             let mut acc = 0.0;
             while x != NONE {
                 acc += self.y[x];
-                chain.push((x, acc));
-                mark[x] = v;
+                self.chain.push((x, acc));
+                self.mark[x] = v;
                 x = self.up[x];
             }
-            let row = &mut out[v * n..(v + 1) * n];
-            for (u, r) in row.iter_mut().enumerate() {
-                if u == v {
-                    continue;
-                }
-                // Lowest ancestor of u that is also an ancestor of v.
+            for k in g.arcs_into(v) {
+                let u = g.tails[k] as usize;
+                // Lowest common ancestor: the duals strictly below it on v's chain count.
                 let mut a = u;
-                while a != NONE && mark[a] != v {
+                while a != NONE && self.mark[a] != v {
                     a = self.up[a];
                 }
                 let below = if a == NONE {
                     acc
                 } else {
-                    // Duals strictly below the common ancestor on v's chain.
-                    let k = chain.iter().position(|&(s, _)| s == a).unwrap_or(0);
-                    if k == 0 {
+                    let p = self.chain.iter().position(|&(s, _)| s == a).unwrap_or(0);
+                    if p == 0 {
                         0.0
                     } else {
-                        chain[k - 1].1
+                        self.chain[p - 1].1
                     }
                 };
-                *r -= below;
+                out[k] = g.costs[k] + pen[u] - below;
             }
         }
     }
@@ -296,7 +351,10 @@ mod tests {
                     })
                     .collect();
                 let root = trial % n;
-                let got = ws.solve(n, root, &inc);
+                let mut g = Graph::default();
+                g.load_dense(n, &inc);
+                let pen = vec![0.0; n];
+                let got = ws.solve(&g, &pen, root);
                 let want = brute(n, root, &inc);
                 assert_eq!(got, want, "n={n} trial={trial}");
                 let Some(best) = got else { continue };
@@ -306,18 +364,16 @@ mod tests {
                     .map(|v| inc[v * n + ws.parent[v]])
                     .sum();
                 assert_eq!(cost, best);
-                ws.reduced_costs(&inc, &mut rc);
+                ws.reduced_costs(&g, &pen, &mut rc);
                 for v in 0..n {
                     if v == root {
                         continue;
                     }
-                    for u in 0..n {
-                        if u == v || !inc[v * n + u].is_finite() {
-                            continue;
-                        }
-                        assert!(rc[v * n + u] >= -1e-9, "negative reduced cost");
+                    for k in g.arcs_into(v) {
+                        let u = g.tails[k] as usize;
+                        assert!(rc[k] >= -1e-9, "negative reduced cost");
                         if ws.parent[v] == u {
-                            assert!(rc[v * n + u].abs() < 1e-9, "tree arc not tight");
+                            assert!(rc[k].abs() < 1e-9, "tree arc not tight");
                         }
                         // Forcing u → v costs at least its reduced cost more.
                         let mut forced = inc.clone();
@@ -327,7 +383,7 @@ mod tests {
                             }
                         }
                         if let Some(f) = brute(n, root, &forced) {
-                            assert!(f + 1e-9 >= best + rc[v * n + u], "reduced cost too large");
+                            assert!(f + 1e-9 >= best + rc[k], "reduced cost too large");
                         }
                     }
                 }

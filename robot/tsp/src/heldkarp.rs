@@ -3,7 +3,7 @@
 //! by subgradient ascent. Its optimum equals the subtour-elimination LP value, which does not
 //! collapse on near-zero 2-cycles the way the assignment bound does.
 
-use crate::arborescence::Workspace;
+use crate::arborescence::{Graph, Workspace};
 
 /// Margin below which two `f64` bounds are treated as equal when rounding to integers.
 pub fn tolerance(scale: f64) -> f64 {
@@ -61,7 +61,8 @@ pub struct Bounder {
     n: usize,
     /// Head-major costs: `base[j * n + i]` is the cost of `i → j`; `INFINITY` = forbidden.
     pub base: Vec<f64>,
-    work: Vec<f64>,
+    /// Sparse copy of the allowed arcs of `base`, rebuilt by [`Bounder::sync`].
+    graph: Graph,
     ws: Workspace,
     /// Undo log of `base` edits.
     trail: Vec<(usize, f64)>,
@@ -81,7 +82,7 @@ impl Bounder {
         Self {
             n,
             base,
-            work: vec![0.0; n * n],
+            graph: Graph::default(),
             ws: Workspace::default(),
             trail: Vec::new(),
         }
@@ -125,25 +126,24 @@ impl Bounder {
             && (0..n).all(|i| (0..n).any(|j| self.base[j * n + i].is_finite()))
     }
 
-    /// L(u) = min 1-arborescence under costs c_ij + u_i, minus Σu.
+    /// Rebuilds the sparse graph after edits of `base`.
+    pub fn sync(&mut self) {
+        self.graph.load_dense(self.n, &self.base);
+    }
+
+    /// L(u) = min 1-arborescence under costs c_ij + u_i, minus Σu (on the graph of the last
+    /// [`Bounder::sync`]).
     pub fn evaluate(&mut self, u: &[f64]) -> Option<Relaxed> {
         let n = self.n;
-        for j in 0..n {
-            let (b, w) = (
-                &self.base[j * n..(j + 1) * n],
-                &mut self.work[j * n..(j + 1) * n],
-            );
-            for i in 0..n {
-                w[i] = b[i] + u[i];
-            }
-        }
-        let arb = self.ws.solve(n, 0, &self.work)?;
-        let root_row = &self.work[0..n];
+        let g = &self.graph;
+        let arb = self.ws.solve(g, u, 0)?;
         let (mut best, mut arg) = (f64::INFINITY, usize::MAX);
-        for (i, &c) in root_row.iter().enumerate().skip(1) {
+        for k in g.arcs_into(0) {
+            let t = g.tails[k] as usize;
+            let c = g.costs[k] + u[t];
             if c < best {
                 best = c;
-                arg = i;
+                arg = t;
             }
         }
         if arg == usize::MAX {
@@ -163,14 +163,25 @@ impl Bounder {
         })
     }
 
-    /// Reduced costs (head-major) of the last evaluation, arcs into the root included: a
-    /// tour using `i → j` costs at least the bound plus `rc[j * n + i]`.
-    pub fn reduced_costs(&self, last: &Relaxed, out: &mut Vec<f64>) {
-        let n = self.n;
-        self.ws.reduced_costs(&self.work, out);
-        let best = self.work[last.parent[0]];
-        for r in out[0..n].iter_mut() {
-            *r -= best;
+    /// Reduced costs of the last evaluation at multipliers `u`, as (tail, head, rc) for every
+    /// arc of the graph, arcs into the root included: a tour using an arc costs at least the
+    /// bound plus its reduced cost.
+    pub fn reduced_costs(&mut self, last: &Relaxed, u: &[f64], out: &mut Vec<(u32, u32, f64)>) {
+        let g = &self.graph;
+        let mut rc = Vec::new();
+        self.ws.reduced_costs(g, u, &mut rc);
+        let root_in = self.base[last.parent[0]] + u[last.parent[0]];
+        out.clear();
+        for v in 0..self.n {
+            for k in g.arcs_into(v) {
+                let t = g.tails[k];
+                let r = if v == 0 {
+                    g.costs[k] + u[t as usize] - root_in
+                } else {
+                    rc[k]
+                };
+                out.push((t, v as u32, r));
+            }
         }
     }
 
@@ -192,6 +203,7 @@ impl Bounder {
         let mut stall = 0;
         let period = (iters / 10).clamp(4, 40);
         let target = ub as f64;
+        self.sync();
         for it in 0..iters {
             if it % 16 == 15 && std::time::Instant::now() >= deadline {
                 break;

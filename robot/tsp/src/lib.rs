@@ -14,6 +14,7 @@ mod localsearch;
 mod matrix;
 mod solver;
 pub mod tsplib;
+mod twins;
 
 pub use matrix::{tour_length, Matrix, MAX_ABS_COST};
 pub use solver::{greedy, solve, Solution, SolveOptions};

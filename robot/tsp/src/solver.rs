@@ -158,6 +158,19 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
     if lower >= upper {
         return finish(tour, lower);
     }
+    // Groups of twins: the contracted metric closure may close the gap (p43) where
+    // branch-and-bound would enumerate the twins' permutations.
+    let rest = deadline.saturating_duration_since(Instant::now());
+    let sub = SolveOptions {
+        time_limit: rest / 2,
+        seed: opts.seed,
+    };
+    if let Some(b) = crate::twins::contracted_bound(m, &sub) {
+        lower = lower.max(b);
+        if lower >= upper {
+            return finish(tour, lower);
+        }
+    }
     let start_tour = if flipped { reverse(&tour) } else { tour };
     let mut search = Search::new(
         mm,
@@ -165,8 +178,8 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
         start_tour,
         deadline,
         Effort {
-            iters: 60,
-            lambda: 0.5,
+            iters: 40,
+            lambda: 2.0,
         },
     );
     search.explore(&root.u, lower);
