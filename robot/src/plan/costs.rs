@@ -38,7 +38,7 @@ impl Default for CostParams {
         Self {
             robot_radius_m: 0.25,
             snap_radius_m: 0.2,
-            working_resolution_m: 0.1,
+            working_resolution_m: 0.15,
             threads: 0,
         }
     }
@@ -83,8 +83,9 @@ impl<'a> TravelGraph<'a> {
         let res = grid.resolution();
         let fits = FitMask::new(clearance, p.robot_radius_m);
         let k = (p.working_resolution_m / res).round();
+        // The lattice clamps this to what it supports.
         let k = if k.is_finite() && k >= 1.0 {
-            (k as usize).min(fits.width().max(fits.height()).max(1))
+            k as usize
         } else {
             1
         };
@@ -169,7 +170,7 @@ impl<'a> TravelGraph<'a> {
         points.push(s.grid);
         points.extend(nodes.iter().filter_map(|&i| self.lattice.position(i)));
         points.push(t.grid);
-        let pulled = self.pull_taut(&points);
+        let pulled = self.pull_taut(&self.tighten(subdivide(&self.pull_taut(&points), 4)));
         let last = pulled.len().saturating_sub(1);
         Some(
             pulled
@@ -251,7 +252,7 @@ impl<'a> TravelGraph<'a> {
         let mut hops = Vec::new();
         for y in cy - HOP_REACH..=cy + HOP_REACH {
             for x in cx - HOP_REACH..=cx + HOP_REACH {
-                let Some(i) = self.lattice.index(x, y) else {
+                let Some(i) = self.lattice.node_at(x, y) else {
                     continue;
                 };
                 let Some(n) = self.lattice.position(i) else {
@@ -307,6 +308,60 @@ impl<'a> TravelGraph<'a> {
         }
         out
     }
+
+    /// Slides each corner towards the chord of its neighbours as far as both pieces stay clear,
+    /// pass after pass, so corners settle against the obstacles instead of on lattice nodes.
+    /// Every accepted move shortens the polyline.
+    fn tighten(&self, mut points: Vec<Point2>) -> Vec<Point2> {
+        const PASSES: usize = 12;
+        const BISECTIONS: usize = 10;
+        for _ in 0..PASSES {
+            let mut gain = 0.0;
+            for i in 1..points.len().saturating_sub(1) {
+                let (prev, at, next) = (points[i - 1], points[i], points[i + 1]);
+                let chord = next - prev;
+                let along = chord.dot(at - prev) / chord.dot(chord).max(f64::MIN_POSITIVE);
+                let goal = prev + chord * along.clamp(0.0, 1.0);
+                let clear = |t: f64| {
+                    let c = at.lerp(goal, t);
+                    self.fits.segment_clear(prev, c) && self.fits.segment_clear(c, next)
+                };
+                let (mut lo, mut hi) = (0.0, 1.0);
+                if clear(hi) {
+                    lo = hi;
+                } else {
+                    for _ in 0..BISECTIONS {
+                        let mid = 0.5 * (lo + hi);
+                        if clear(mid) {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                }
+                if lo > 0.0 {
+                    let moved = at.lerp(goal, lo);
+                    gain += prev.dist(at) + at.dist(next) - prev.dist(moved) - moved.dist(next);
+                    points[i] = moved;
+                }
+            }
+            if gain < 1e-3 {
+                break;
+            }
+        }
+        points
+    }
+}
+
+/// Splits every piece of a polyline into `parts` equal pieces, giving [`TravelGraph::tighten`]
+/// vertices to wrap around a corner with.
+fn subdivide(points: &[Point2], parts: usize) -> Vec<Point2> {
+    let mut out: Vec<Point2> = Vec::with_capacity(points.len() * parts + 1);
+    for w in points.windows(2) {
+        out.extend((0..parts).map(|i| w[0].lerp(w[1], i as f64 / parts as f64)));
+    }
+    out.extend(points.last());
+    out
 }
 
 /// Total length of a polyline.

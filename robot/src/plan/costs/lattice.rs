@@ -45,66 +45,103 @@ pub(super) fn units(length_cells: f64) -> u32 {
     }
 }
 
-/// Node not in any component (no node in that coarse cell).
+/// Node not in any component (no such node).
 pub(super) const NO_COMPONENT: u32 = u32::MAX;
 
+/// Offset marking a coarse cell without a node.
+const NO_NODE: (u8, u8) = (u8::MAX, u8::MAX);
+
+/// Largest coarse cell side in map cells, so in-cell offsets fit a byte next to [`NO_NODE`].
+pub(super) const MAX_CELLS_PER_NODE: usize = 128;
+
+/// Nodes are indexed by coarse cell, with a few bytes each (move masks, offset of the node in its
+/// cell) and move lengths from tables: a flat list of moves was several times larger and slower.
 #[derive(Debug, Clone)]
 pub(super) struct Lattice {
     /// Map cells per coarse cell side.
     k: i64,
     width: usize,
     height: usize,
-    /// Map cell the node sits on, per coarse cell; `None` where the robot fits nowhere.
-    node: Vec<Option<(i32, i32)>>,
-    /// Bit `d` set when the move in `DIRS[d]` is clear.
-    edges: Vec<u16>,
+    /// Map cell the node sits on, as an offset inside its coarse cell; [`NO_NODE`] where the
+    /// robot fits nowhere in the cell.
+    offset: Vec<(u8, u8)>,
+    /// Bit `d` set when the move in `DIRS[d]` is clear; bit `16 + d` as well when both ends sit
+    /// at the usual place in their cells, so the move has the plain length `plain[d]`.
+    mask: Vec<u32>,
+    plain: [u32; 16],
+    /// Where a node sits in its cell when the whole cell is free.
+    usual: (u8, u8),
     /// Connected component of each node.
     component: Vec<u32>,
+    /// Index step and map-cell step of each direction.
+    step: [isize; 16],
+    reach: [(i32, i32); 16],
+    /// Move lengths in units by map-cell offset `(|dx|, |dy|)`, row `|dx|`, `span` wide: a move
+    /// spans less than three coarse cells, so `span = 3k` covers them all.
+    span: usize,
+    lengths: Vec<u32>,
 }
 
 impl Lattice {
+    /// `k` is clamped to `1..=MAX_CELLS_PER_NODE`.
     pub(super) fn new(fits: &FitMask, k: usize) -> Self {
-        let k = k.max(1) as i64;
+        let k = k.clamp(1, MAX_CELLS_PER_NODE) as i64;
         let (fw, fh) = (fits.width() as i64, fits.height() as i64);
         let width = ((fw + k - 1) / k) as usize;
         let height = ((fh + k - 1) / k) as usize;
-        let mut node = Vec::with_capacity(width * height);
+        let mut offset = Vec::with_capacity(width * height);
         for y in 0..height as i64 {
             for x in 0..width as i64 {
-                node.push(place_node(fits, k, x, y));
+                offset.push(place_node(fits, k, x, y).unwrap_or(NO_NODE));
             }
         }
+        let span = 3 * k as usize;
+        let usual = nearest_to_centre(k, |_, _| true).unwrap_or(NO_NODE);
         let mut lattice = Self {
             k,
             width,
             height,
-            node,
-            edges: vec![0; width * height],
+            offset,
+            mask: vec![0; width * height],
+            plain: DIRS.map(|(dx, dy)| units(((dx * k) as f64).hypot((dy * k) as f64))),
+            usual,
             component: vec![NO_COMPONENT; width * height],
+            step: DIRS.map(|(dx, dy)| dy as isize * width as isize + dx as isize),
+            reach: DIRS.map(|(dx, dy)| ((dx * k) as i32, (dy * k) as i32)),
+            span,
+            lengths: (0..span * span)
+                .map(|i| units(((i / span) as f64).hypot((i % span) as f64)))
+                .collect(),
         };
         lattice.connect(fits);
         lattice.label_components();
         lattice
     }
 
+    /// Number of node slots (coarse cells); node indices are below it.
     pub(super) fn len(&self) -> usize {
-        self.node.len()
+        self.offset.len()
     }
     pub(super) fn cells_per_node(&self) -> i64 {
         self.k
     }
-
-    /// Grid coordinates (map cell units) of node `i`, or `None` when there is no node.
-    pub(super) fn position(&self, i: usize) -> Option<Point2> {
-        self.node
-            .get(i)
-            .copied()
-            .flatten()
-            .map(|(x, y)| Point2::new(f64::from(x) + 0.5, f64::from(y) + 0.5))
+    /// Longest possible move in units.
+    pub(super) fn longest_move(&self) -> u32 {
+        self.lengths.last().copied().unwrap_or(0)
     }
 
-    pub(super) fn component(&self, i: usize) -> u32 {
-        self.component.get(i).copied().unwrap_or(NO_COMPONENT)
+    /// Grid coordinates (map cell units) of node `n`.
+    pub(super) fn position(&self, n: usize) -> Option<Point2> {
+        let (ox, oy) = self.offset.get(n).copied().filter(|&o| o != NO_NODE)?;
+        let (x, y) = ((n % self.width) as i64, (n / self.width) as i64);
+        Some(Point2::new(
+            (x * self.k) as f64 + f64::from(ox) + 0.5,
+            (y * self.k) as f64 + f64::from(oy) + 0.5,
+        ))
+    }
+
+    pub(super) fn component(&self, n: usize) -> u32 {
+        self.component.get(n).copied().unwrap_or(NO_COMPONENT)
     }
 
     /// Coarse cell containing grid point `g`.
@@ -113,46 +150,65 @@ impl Lattice {
         ((g.x / k).floor() as i64, (g.y / k).floor() as i64)
     }
 
-    /// Index of coarse cell `(x, y)` when it is inside the lattice.
-    pub(super) fn index(&self, x: i64, y: i64) -> Option<usize> {
-        (x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height)
-            .then(|| y as usize * self.width + x as usize)
+    /// The node in coarse cell `(x, y)`, if there is one.
+    pub(super) fn node_at(&self, x: i64, y: i64) -> Option<usize> {
+        if x < 0 || y < 0 || x as usize >= self.width || y as usize >= self.height {
+            return None;
+        }
+        let n = y as usize * self.width + x as usize;
+        (self.offset[n] != NO_NODE).then_some(n)
     }
 
-    /// The clear moves out of node `i`: neighbour index and length in units.
-    pub(super) fn moves(&self, i: usize) -> impl Iterator<Item = (usize, u32)> + '_ {
-        let mask = self.edges.get(i).copied().unwrap_or(0);
-        let from = self.node.get(i).copied().flatten();
-        let (x, y) = (
-            (i % self.width.max(1)) as i64,
-            (i / self.width.max(1)) as i64,
-        );
-        DIRS.iter().enumerate().filter_map(move |(d, &(dx, dy))| {
-            if mask & (1 << d) == 0 {
-                return None;
+    /// Calls `f(neighbour, length in units)` for each clear move out of node `n`. The hot loop
+    /// of every search: most moves have the plain length and need no look-up of the neighbour.
+    #[inline]
+    pub(super) fn for_each_move(&self, n: usize, mut f: impl FnMut(usize, u32)) {
+        let Some(&word) = self.mask.get(n) else {
+            return;
+        };
+        let mut clear = word & 0xffff;
+        let plain = word >> 16;
+        while clear != 0 {
+            let d = clear.trailing_zeros() as usize;
+            clear &= clear - 1;
+            let m = n.wrapping_add_signed(self.step[d]);
+            if plain & (1 << d) != 0 {
+                f(m, self.plain[d]);
+            } else if let Some(w) = self.irregular_length(n, m, d) {
+                f(m, w);
             }
-            let j = self.index(x + dx, y + dy)?;
-            let (ax, ay) = from?;
-            let (bx, by) = self.node[j]?;
-            let (ex, ey) = (f64::from(bx - ax), f64::from(by - ay));
-            Some((j, units(ex.hypot(ey))))
-        })
+        }
     }
 
+    /// Length of the move `d` from `n` to `m` for nodes off their usual place.
+    fn irregular_length(&self, n: usize, m: usize, d: usize) -> Option<u32> {
+        let (ax, ay) = *self.offset.get(n)?;
+        let (bx, by) = *self.offset.get(m)?;
+        let (rx, ry) = self.reach[d];
+        let ex = (rx + i32::from(bx) - i32::from(ax)).unsigned_abs() as usize;
+        let ey = (ry + i32::from(by) - i32::from(ay)).unsigned_abs() as usize;
+        self.lengths.get(ex * self.span + ey).copied()
+    }
+
+    /// Checks every move on the full-resolution map, each undirected move once.
     fn connect(&mut self, fits: &FitMask) {
         for y in 0..self.height as i64 {
             for x in 0..self.width as i64 {
-                let Some(i) = self.index(x, y) else { continue };
-                let Some(a) = self.position(i) else { continue };
-                // Each undirected edge once, from the half of the directions pointing "forward".
+                let Some(a) = self.node_at(x, y) else {
+                    continue;
+                };
+                let Some(pa) = self.position(a) else { continue };
                 for (d, &(dx, dy)) in DIRS.iter().enumerate().take(8) {
-                    let Some(j) = self.index(x + dx, y + dy) else {
+                    let Some(b) = self.node_at(x + dx, y + dy) else {
                         continue;
                     };
-                    let Some(b) = self.position(j) else { continue };
-                    if fits.segment_clear(a, b) {
-                        self.edges[i] |= 1 << d;
-                        self.edges[j] |= 1 << ((d + 8) % 16);
+                    let Some(pb) = self.position(b) else { continue };
+                    if fits.segment_clear(pa, pb) {
+                        let back = (d + 8) % 16;
+                        let plain = self.offset[a] == self.usual && self.offset[b] == self.usual;
+                        let extra = if plain { 1 << 16 } else { 0 };
+                        self.mask[a] |= (1 << d) | (extra << d);
+                        self.mask[b] |= (1 << back) | (extra << back);
                     }
                 }
             }
@@ -163,17 +219,18 @@ impl Lattice {
         let mut next = 0;
         let mut queue = VecDeque::new();
         for start in 0..self.len() {
-            if self.node[start].is_none() || self.component[start] != NO_COMPONENT {
+            if self.offset[start] == NO_NODE || self.component[start] != NO_COMPONENT {
                 continue;
             }
             self.component[start] = next;
             queue.push_back(start);
-            while let Some(i) = queue.pop_front() {
-                let neighbours: Vec<usize> = self.moves(i).map(|(j, _)| j).collect();
-                for j in neighbours {
-                    if self.component[j] == NO_COMPONENT {
-                        self.component[j] = next;
-                        queue.push_back(j);
+            while let Some(n) = queue.pop_front() {
+                let mut neighbours = Vec::with_capacity(16);
+                self.for_each_move(n, |m, _| neighbours.push(m));
+                for m in neighbours {
+                    if self.component[m] == NO_COMPONENT {
+                        self.component[m] = next;
+                        queue.push_back(m);
                     }
                 }
             }
@@ -182,25 +239,29 @@ impl Lattice {
     }
 }
 
-/// The fitting map cell of coarse cell `(x, y)` nearest its centre (first in scan order on ties,
-/// so open floor gets a regular lattice).
-fn place_node(fits: &FitMask, k: i64, x: i64, y: i64) -> Option<(i32, i32)> {
-    let mut best: Option<(i64, (i32, i32))> = None;
-    for fy in y * k..(y + 1) * k {
-        for fx in x * k..(x + 1) * k {
-            if !fits.fits(fx, fy) {
+/// The fitting map cell of coarse cell `(x, y)` nearest its centre, as an offset in the cell.
+fn place_node(fits: &FitMask, k: i64, x: i64, y: i64) -> Option<(u8, u8)> {
+    nearest_to_centre(k, |ox, oy| fits.fits(x * k + ox, y * k + oy))
+}
+
+/// The cell offset in a `k × k` block nearest its centre among those `fits` accepts (first in
+/// scan order on ties, so open floor gets a regular lattice).
+fn nearest_to_centre(k: i64, fits: impl Fn(i64, i64) -> bool) -> Option<(u8, u8)> {
+    let mut best: Option<(i64, (u8, u8))> = None;
+    for oy in 0..k {
+        for ox in 0..k {
+            if !fits(ox, oy) {
                 continue;
             }
-            // Doubled offsets from the coarse centre keep this in integers.
-            let ox = 2 * fx + 1 - (2 * x + 1) * k;
-            let oy = 2 * fy + 1 - (2 * y + 1) * k;
-            let d2 = ox * ox + oy * oy;
+            // Doubled offsets from the centre keep this in integers.
+            let (dx, dy) = (2 * ox + 1 - k, 2 * oy + 1 - k);
+            let d2 = dx * dx + dy * dy;
             if best.is_none_or(|(b, _)| d2 < b) {
-                best = Some((d2, (fx as i32, fy as i32)));
+                best = Some((d2, (ox as u8, oy as u8)));
             }
         }
     }
-    best.map(|(_, c)| c)
+    best.map(|(_, o)| o)
 }
 
 #[cfg(test)]
@@ -231,14 +292,15 @@ mod tests {
         let fits = FitMask::new(&Clearance::new(&g), 0.2);
         assert!(fits.fits(12, 20) && !fits.fits(13, 20) && !fits.fits(11, 20));
         let l = Lattice::new(&fits, 4);
-        let column: Vec<usize> = (0..10).filter_map(|y| l.index(3, y)).collect();
-        for &i in &column[1..9] {
-            let p = l.position(i).expect("node in the aisle");
-            assert_eq!(p.x, 12.5);
+        // Rows 0 and 9 are within r of the map border.
+        let column: Vec<usize> = (1..9).filter_map(|y| l.node_at(3, y)).collect();
+        assert_eq!(column.len(), 8);
+        for &n in &column {
+            assert_eq!(l.position(n).map(|p| p.x), Some(12.5));
         }
-        let first = l.component(column[1]);
+        let first = l.component(column[0]);
         assert_ne!(first, NO_COMPONENT);
-        assert!(column[1..9].iter().all(|&i| l.component(i) == first));
-        assert!(l.index(2, 3).and_then(|i| l.position(i)).is_none());
+        assert!(column.iter().all(|&i| l.component(i) == first));
+        assert!(l.node_at(2, 3).is_none() && l.node_at(4, 3).is_none());
     }
 }

@@ -2,7 +2,7 @@
 //! A* to one goal for the path itself. Both use the same integer edge lengths, so they agree
 //! exactly on every length.
 
-use super::lattice::{Lattice, NO_COMPONENT};
+use super::lattice::{Lattice, NO_COMPONENT, UNITS_PER_CELL};
 use shared::geometry::Point2;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -16,6 +16,8 @@ pub(super) struct Workspace {
     parent: Vec<u32>,
     closed: Vec<bool>,
     heap: BinaryHeap<Reverse<u64>>,
+    /// Ring of distance buckets for [`distances`]: (node, distance) entries.
+    buckets: Vec<Vec<(u32, u32)>>,
 }
 
 const UNSET: u32 = u32::MAX;
@@ -27,6 +29,7 @@ impl Workspace {
             parent: vec![UNSET; nodes],
             closed: vec![false; nodes],
             heap: BinaryHeap::new(),
+            buckets: Vec::new(),
         }
     }
 
@@ -35,6 +38,7 @@ impl Workspace {
         self.parent.fill(UNSET);
         self.closed.fill(false);
         self.heap.clear();
+        self.buckets.iter_mut().for_each(Vec::clear);
     }
 
     /// Distance of node `i` from the last search's source, when it was reached.
@@ -53,8 +57,14 @@ fn unkey(k: Reverse<u64>) -> (u32, usize) {
     ((k.0 >> 32) as u32, (k.0 & 0xffff_ffff) as usize)
 }
 
+/// Bucket width: the shortest possible move, one map cell (nodes sit on distinct map cells).
+const BUCKET: u32 = UNITS_PER_CELL as u32;
+
 /// Dijkstra from `seeds` until `needed` (a mark per node) has `remaining` nodes settled — the
 /// caller counts only marks in the seeds' components, which are the only ones that can settle.
+///
+/// Exact despite using buckets (Dial's scheme): a bucket is no wider than the shortest move, so
+/// no node in it can improve another in it, and its nodes settle in any order.
 pub(super) fn distances(
     lattice: &Lattice,
     seeds: &[Hop],
@@ -63,30 +73,57 @@ pub(super) fn distances(
     ws: &mut Workspace,
 ) {
     ws.reset();
-    for &(i, d) in seeds {
-        if d < ws.dist[i] {
-            ws.dist[i] = d;
-            ws.heap.push(key(d, i));
+    let Some(lowest) = seeds.iter().map(|&(_, d)| d / BUCKET).min() else {
+        return;
+    };
+    let highest = seeds
+        .iter()
+        .map(|&(_, d)| d / BUCKET)
+        .max()
+        .unwrap_or(lowest);
+    // Entries live at most this many buckets ahead of the one being settled.
+    let ahead = (lattice.longest_move() / BUCKET).max(highest - lowest) as usize + 2;
+    let ring = ahead.next_power_of_two();
+    if ws.buckets.len() < ring {
+        ws.buckets.resize_with(ring, Vec::new);
+    }
+    let mask = ring - 1;
+    let mut pending = 0usize;
+    for &(n, d) in seeds {
+        if d < ws.dist[n] {
+            ws.dist[n] = d;
+            ws.buckets[(d / BUCKET) as usize & mask].push((n as u32, d));
+            pending += 1;
         }
     }
-    while let Some(k) = ws.heap.pop() {
-        let (d, i) = unkey(k);
-        if d != ws.dist[i] {
-            continue;
-        }
-        if needed.get(i).copied().unwrap_or(false) {
-            remaining = remaining.saturating_sub(1);
-            if remaining == 0 {
-                break;
+    let mut current = lowest as usize;
+    while pending > 0 {
+        let slot = current & mask;
+        while let Some((n, d)) = ws.buckets[slot].pop() {
+            pending -= 1;
+            let n = n as usize;
+            if d != ws.dist[n] {
+                continue;
             }
-        }
-        for (j, w) in lattice.moves(i) {
-            let nd = d.saturating_add(w);
-            if nd < ws.dist[j] {
-                ws.dist[j] = nd;
-                ws.heap.push(key(nd, j));
+            if needed.get(n).copied().unwrap_or(false) {
+                remaining = remaining.saturating_sub(1);
+                if remaining == 0 {
+                    return;
+                }
             }
+            let (dist, buckets) = (&mut ws.dist, &mut ws.buckets);
+            lattice.for_each_move(n, |m, w| {
+                let nd = d.saturating_add(w);
+                if let Some(dm) = dist.get_mut(m) {
+                    if nd < *dm {
+                        *dm = nd;
+                        buckets[(nd / BUCKET) as usize & mask].push((m as u32, nd));
+                        pending += 1;
+                    }
+                }
+            });
         }
+        current += 1;
     }
 }
 
@@ -140,14 +177,15 @@ pub(super) fn route(
                 best = Some((total, i));
             }
         }
-        for (j, w) in lattice.moves(i) {
+        let (dist, parent, heap) = (&mut ws.dist, &mut ws.parent, &mut ws.heap);
+        lattice.for_each_move(i, |j, w| {
             let nd = d.saturating_add(w);
-            if nd < ws.dist[j] {
-                ws.dist[j] = nd;
-                ws.parent[j] = i as u32;
-                ws.heap.push(key(nd.saturating_add(h(j)), j));
+            if nd < dist[j] {
+                dist[j] = nd;
+                parent[j] = i as u32;
+                heap.push(key(nd.saturating_add(h(j)), j));
             }
-        }
+        });
     }
     let (total, last) = best?;
     let mut nodes = vec![last];

@@ -17,12 +17,20 @@ pub(super) struct FitMask {
 const TIE: f64 = 1e-9;
 
 impl FitMask {
+    /// Outside the map counts as unknown, so as an obstacle, like unknown cells inside it. The
+    /// clearance field measures only to obstacles inside the map, so the border is added here.
     pub(super) fn new(clearance: &Clearance, radius: f64) -> Self {
         let (width, height) = (clearance.width(), clearance.height());
+        let res = clearance.resolution();
+        let inside = |c: i64, n: usize| (c as f64 + 0.5).min(n as f64 - c as f64 - 0.5) * res;
         let mut fits = Vec::with_capacity(width * height);
         for cy in 0..height as i64 {
             for cx in 0..width as i64 {
-                fits.push(clearance.cell_fits(cx, cy, radius));
+                fits.push(
+                    clearance.cell_fits(cx, cy, radius)
+                        && inside(cx, width) >= radius
+                        && inside(cy, height) >= radius,
+                );
             }
         }
         Self {
@@ -184,6 +192,15 @@ mod tests {
             blocked_seen * 100 >= blocked * 98,
             "{blocked_seen}/{blocked}"
         );
+    }
+
+    #[test]
+    fn the_map_border_counts_as_an_obstacle() {
+        let g = OccupancyGrid::new(40, 30, 0.05, Pose2::default(), Cell::Free);
+        let m = FitMask::new(&Clearance::new(&g), 0.25);
+        // Cell 5's centre is 0.275 m from the border, cell 4's 0.225 m.
+        assert!(m.fits(5, 5) && m.fits(34, 24));
+        assert!(!m.fits(4, 10) && !m.fits(10, 4) && !m.fits(35, 10) && !m.fits(10, 25));
     }
 
     #[test]
