@@ -3,7 +3,7 @@
 
 use rand::{Rng, SeedableRng};
 use robot::plan::clearance::Clearance;
-use robot::plan::costs::{CostParams, TravelGraph};
+use robot::plan::costs::{polyline_length, CostParams, TravelGraph};
 use shared::geometry::Point2;
 use shared::map::OccupancyGrid;
 use std::path::PathBuf;
@@ -57,6 +57,33 @@ fn bench(map: &str) {
                 eprintln!(
                     "  working {working} m, {threads} thread(s): graph {built:.2} s, \
                      {n}×{n} matrix {secs:.2} s ({reached} reachable)"
+                );
+                if threads == 1 || n != 201 {
+                    continue;
+                }
+                // A tour's worth of paths, and how far the matrix lies above them (each path is
+                // drivable, so at least the true shortest length).
+                let t = Instant::now();
+                let (mut worst, mut sum, mut count) = (0.0_f64, 0.0, 0);
+                for i in 0..n - 1 {
+                    let (Some(cost), Some(path)) = (m[i][i + 1], tg.path(pts[i], pts[i + 1]))
+                    else {
+                        continue;
+                    };
+                    let len = polyline_length(&path);
+                    if len > 1.0 {
+                        worst = worst.max(cost / len - 1.0);
+                        sum += cost / len - 1.0;
+                        count += 1;
+                    }
+                }
+                eprintln!(
+                    "    {} paths {:.2} s; matrix above path: mean {:.2} %, worst {:.2} % \
+                     ({count} pairs)",
+                    n - 1,
+                    t.elapsed().as_secs_f64(),
+                    100.0 * sum / f64::from(count.max(1)),
+                    100.0 * worst
                 );
             }
         }

@@ -148,9 +148,12 @@ pub(super) fn route(
     }
     ws.reset();
     // Admissible and consistent: edge lengths are rounded up, this is rounded down.
+    // Plain square root: libm's overflow-safe hypot made this the slowest part of the search.
     let h = |i: usize| {
         lattice.position(i).map_or(0, |p| {
-            (p.dist(goal) * super::lattice::UNITS_PER_CELL).floor() as u32
+            let (dx, dy) = (p.x - goal.x, p.y - goal.y);
+            // Truncation rounds down, as admissibility needs.
+            ((dx * dx + dy * dy).sqrt() * UNITS_PER_CELL) as u32
         })
     };
     for &(i, d) in seeds {
