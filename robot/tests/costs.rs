@@ -381,3 +381,44 @@ fn nav2_warehouse_matrix_is_fast_and_consistent() {
     }
     eprintln!("20 paths {:.3} s", t4.elapsed().as_secs_f64());
 }
+
+#[test]
+fn results_do_not_depend_on_threads_or_repetition() {
+    let g = shared_map("vrai_store28/map.yaml");
+    let c = Clearance::new(&g);
+    let one = TravelGraph::new(
+        &g,
+        &c,
+        &CostParams {
+            threads: 1,
+            ..CostParams::default()
+        },
+    );
+    let two = TravelGraph::new(
+        &g,
+        &c,
+        &CostParams {
+            threads: 2,
+            ..CostParams::default()
+        },
+    );
+    let pts = free_points(&g, &c, 41, 4);
+    let (m1, m2) = (one.cost_matrix(&pts, &pts), two.cost_matrix(&pts, &pts));
+    assert_eq!(m1, m2);
+    assert_eq!(m1, two.cost_matrix(&pts, &pts));
+    // Sources and targets of different sets and sizes, as the planner asks (ends → starts).
+    let (ends, starts) = (&pts[..15], &pts[15..]);
+    let sub = two.cost_matrix(ends, starts);
+    assert_eq!(sub.len(), 15);
+    for (i, row) in sub.iter().enumerate() {
+        assert_eq!(row.len(), starts.len());
+        for (j, &v) in row.iter().enumerate() {
+            assert_eq!(v, m1[i][15 + j]);
+        }
+    }
+    for w in pts.windows(2).take(10) {
+        assert_eq!(one.path(w[0], w[1]), two.path(w[0], w[1]));
+    }
+    assert!(two.cost_matrix(&[], &pts).is_empty());
+    assert!(two.cost_matrix(&pts[..2], &[]).iter().all(Vec::is_empty));
+}

@@ -157,7 +157,9 @@ impl<'a> TravelGraph<'a> {
     }
 
     /// The shortest path as a polyline in map metres, from the (snapped) start to the (snapped)
-    /// goal, shortened by line of sight; `None` when unreachable.
+    /// goal, shortened by line of sight; `None` when unreachable. It follows the same lattice
+    /// route the cost matrix measured, then only shortens it, so it is never longer than the
+    /// matrix's length for the pair.
     pub fn path(&self, from: Point2, to: Point2) -> Option<Vec<Point2>> {
         let s = self.endpoint(from)?;
         let t = self.endpoint(to)?;

@@ -12,7 +12,7 @@ pub(super) type Hop = (usize, u32);
 
 /// Per-search buffers, reused across the sources one thread handles.
 pub(super) struct Workspace {
-    pub(super) dist: Vec<u32>,
+    dist: Vec<u32>,
     parent: Vec<u32>,
     closed: Vec<bool>,
     heap: BinaryHeap<Reverse<u64>>,
