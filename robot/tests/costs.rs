@@ -422,3 +422,46 @@ fn results_do_not_depend_on_threads_or_repetition() {
     assert!(two.cost_matrix(&[], &pts).is_empty());
     assert!(two.cost_matrix(&pts[..2], &[]).iter().all(Vec::is_empty));
 }
+
+#[test]
+fn rotated_map_origin_and_points_off_the_map() {
+    // The same block-in-a-room as above, on a grid whose origin is rotated and shifted.
+    let origin = Pose2::new(3.0, -2.0, 0.6);
+    let res = 0.05;
+    let (w, h) = (320, 200);
+    let mut g = OccupancyGrid::new(w, h, res, origin, Cell::Free);
+    for cy in 0..h as i64 {
+        for cx in 0..w as i64 {
+            let border = cx == 0 || cy == 0 || cx == w as i64 - 1 || cy == h as i64 - 1;
+            let (lx, ly) = ((cx as f64 + 0.5) * res, (cy as f64 + 0.5) * res);
+            let block = (7.0..=9.0).contains(&lx) && (4.0..=6.0).contains(&ly);
+            if border || block {
+                g.set(cx, cy, Cell::Occupied);
+            }
+        }
+    }
+    let c = Clearance::new(&g);
+    let tg = TravelGraph::new(&g, &c, &CostParams::default());
+    let (a, b) = (
+        origin.transform_point(Point2::new(3.0, 5.0)),
+        origin.transform_point(Point2::new(13.0, 5.0)),
+    );
+    let exact = around_the_square(
+        Point2::new(3.0, 5.0),
+        Point2::new(13.0, 5.0),
+        Point2::new(8.0, 5.0),
+        1.0,
+    );
+    let cost = tg.cost_matrix(&[a], &[b])[0][0].expect("around the block");
+    assert!(
+        cost >= exact - res && cost <= exact * 1.03 + res,
+        "{cost} vs {exact}"
+    );
+    assert_path_consistent(&tg, &g, &c, a, b, cost);
+    let off = origin.transform_point(Point2::new(-3.0, 5.0));
+    assert_eq!(
+        tg.cost_matrix(&[off, a], &[b, off]),
+        vec![vec![None, None], vec![Some(cost), None]]
+    );
+    assert!(tg.path(a, off).is_none());
+}
