@@ -1,5 +1,5 @@
 //! Timing of the travel-cost matrix on the largest shared maps. Not part of the normal run:
-//! `cargo test --release -p robot --test costs_bench -- --ignored --nocapture`.
+//! `cargo test --release -p robot --test costs_bench -- --ignored --nocapture --test-threads 1`.
 
 use rand::{Rng, SeedableRng};
 use robot::plan::clearance::Clearance;
@@ -88,6 +88,28 @@ fn bench(map: &str) {
             }
         }
     }
+}
+
+fn shared_map(rel: &str) -> OccupancyGrid {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data/maps")
+        .join(rel);
+    shared::map_io::load_ros_map(&p).expect("map").grid
+}
+
+/// The headline figure: default parameters, nav2_warehouse, 150 points plus a dock.
+#[test]
+#[ignore = "timing run, see the module doc"]
+fn nav2_warehouse_default_matrix() {
+    let g = shared_map("nav2_warehouse/warehouse.yaml");
+    let c = Clearance::new(&g);
+    let t = Instant::now();
+    let tg = TravelGraph::new(&g, &c, &CostParams::default());
+    let pts = free_points(&g, &c, 151, 11);
+    let m = tg.cost_matrix(&pts, &pts);
+    let secs = t.elapsed().as_secs_f64();
+    assert_eq!(m.len(), 151);
+    eprintln!("nav2_warehouse, defaults: graph + 151×151 matrix {secs:.2} s");
 }
 
 #[test]
