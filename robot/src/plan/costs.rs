@@ -7,6 +7,11 @@
 //! 16-connected search (at most ≈2.7 % above the true length, less once a path bends) and are
 //! exact when the two points see each other. Points a little inside blocked space — discretised
 //! segment ends — are snapped to the nearest cell where the robot fits.
+//!
+//! The matrix needs one search per source over the whole store, so that search is kept cheap:
+//! a compact lattice (0.15 m cells by default), an exact bucket queue, threads over sources, and
+//! a stop once every target's nodes are settled. Paths use A* on the same lattice, then are
+//! pulled taut against the full-resolution map.
 
 mod lattice;
 mod search;

@@ -12,7 +12,7 @@ use std::collections::VecDeque;
 
 /// Coarse-cell steps of the 16-connected neighbourhood, ordered by angle so that the opposite of
 /// direction `d` is `(d + 8) % 16`.
-pub(super) const DIRS: [(i64, i64); 16] = [
+const DIRS: [(i64, i64); 16] = [
     (1, 0),
     (2, 1),
     (1, 1),
@@ -52,7 +52,7 @@ pub(super) const NO_COMPONENT: u32 = u32::MAX;
 const NO_NODE: (u8, u8) = (u8::MAX, u8::MAX);
 
 /// Largest coarse cell side in map cells, so in-cell offsets fit a byte next to [`NO_NODE`].
-pub(super) const MAX_CELLS_PER_NODE: usize = 128;
+const MAX_CELLS_PER_NODE: usize = 128;
 
 /// Nodes are indexed by coarse cell, with a few bytes each (move masks, offset of the node in its
 /// cell) and move lengths from tables: a flat list of moves was several times larger and slower.
