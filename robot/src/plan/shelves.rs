@@ -1,1 +1,0 @@
-//! Shelf extraction from the occupancy grid (paper IV-A-2, Fig. 6).
