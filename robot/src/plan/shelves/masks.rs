@@ -35,6 +35,14 @@ impl Frame {
         })
     }
 
+    /// The cell under pixel `(x, y)`.
+    pub fn cell(&self, x: u32, y: u32) -> (i64, i64) {
+        (
+            i64::from(x) - i64::from(self.pad),
+            i64::from(y) - i64::from(self.pad),
+        )
+    }
+
     pub fn blank(&self) -> GrayImage {
         GrayImage::new(self.width, self.height)
     }
@@ -123,7 +131,7 @@ pub(super) fn open(img: &GrayImage, radius: u8) -> GrayImage {
 /// `barrier` is the occupied cells grown by `grown` cells, which seals gaps in outlines (a
 /// closing would not seal a dashed line: a disk fits into each gap from the side); the regions
 /// found are grown back by as much. `occ_d2` are the squared distances to the occupied cells,
-/// from which the regions' widths are measured.
+/// from which the regions' widths are measured; `wall_cells` the greatest wall thickness.
 pub(super) fn enclosed(
     barrier: &GrayImage,
     grown: u8,
@@ -131,6 +139,7 @@ pub(super) fn enclosed(
     grid: &OccupancyGrid,
     frame: &Frame,
     max_width_cells: f64,
+    wall_cells: f64,
 ) -> GrayImage {
     let labels = connected_components(&invert(barrier), Connectivity::Four, Luma([0u8]));
     #[derive(Clone, Copy)]
@@ -179,6 +188,7 @@ pub(super) fn enclosed(
         s.hi = (s.hi.0.max(x), s.hi.1.max(y));
     }
     let mut out = GrayImage::new(w, h);
+    let shell = f64::from(grown) + wall_cells;
     for (l, s) in stats.iter().enumerate().skip(1) {
         let unseen = f64::from(s.free) <= UNSEEN_FREE_SHARE * f64::from(s.area);
         // The widest disc inside the region, edge to edge, before the barrier grew.
@@ -186,9 +196,9 @@ pub(super) fn enclosed(
         if s.at_edge || !(unseen || width <= max_width_cells) {
             continue;
         }
-        // Grow the region back within its own window, which is all a dilation by `grown` can
-        // reach, so the cost follows the shelves' size rather than the map's.
-        let m = u32::from(grown) + 1;
+        // Work within the region's window, which is all the growing and the shell reach, so
+        // the cost follows the shelves' size rather than the map's.
+        let m = shell.ceil() as u32 + 1;
         let (x0, y0) = (s.lo.0.saturating_sub(m), s.lo.1.saturating_sub(m));
         let (x1, y1) = ((s.hi.0 + m).min(w - 1), (s.hi.1 + m).min(h - 1));
         let local = GrayImage::from_fn(x1 - x0 + 1, y1 - y0 + 1, |x, y| {
@@ -198,8 +208,24 @@ pub(super) fn enclosed(
                 0
             }])
         });
-        let grown_local = within(&dist2(&local), grown);
-        for (x, y, p) in grown_local.enumerate_pixels() {
+        let d2 = dist2(&local);
+        if !unseen {
+            // A free region is an outline's inside only if free space lies just beyond its
+            // boundary, one wall's thickness out; a pocket between solid blocks is not.
+            let (lo, hi) = ((shell - 1.0).max(0.0).powi(2), shell.powi(2));
+            let (mut ring, mut free) = (0u32, 0u32);
+            for (x, y, d) in d2.enumerate_pixels() {
+                if d.0[0] > lo && d.0[0] <= hi {
+                    ring += 1;
+                    let (cx, cy) = frame.cell(x + x0, y + y0);
+                    free += u32::from(grid.get(cx, cy) == Cell::Free);
+                }
+            }
+            if f64::from(free) < 0.5 * f64::from(ring) {
+                continue;
+            }
+        }
+        for (x, y, p) in within(&d2, grown).enumerate_pixels() {
             if p.0[0] != 0 {
                 out.put_pixel(x + x0, y + y0, Luma([ON]));
             }
@@ -296,11 +322,30 @@ mod tests {
         }
         let f = Frame::new(&g, 4).expect("frame");
         let occ = occupied(&g, &f);
-        let holes = enclosed(&occ, 0, &dist2(&occ), &g, &f, 20.0);
+        let holes = enclosed(&occ, 0, &dist2(&occ), &g, &f, 20.0, 4.0);
         assert!(is_on(&holes, &f, 20, 10));
         assert!(is_on(&holes, &f, 20, 40));
         assert!(!is_on(&holes, &f, 80, 30));
         assert!(!is_on(&holes, &f, 45, 2), "outside is never a hole");
+    }
+
+    #[test]
+    fn pockets_between_solid_blocks_stay_free() {
+        let mut g = OccupancyGrid::new(80, 40, 0.05, Pose2::default(), Cell::Free);
+        for y in 5..35 {
+            for x in 5..75 {
+                g.set(x, y, Cell::Occupied);
+            }
+        }
+        for y in 15..25 {
+            for x in 30..40 {
+                g.set(x, y, Cell::Free);
+            }
+        }
+        let f = Frame::new(&g, 4).expect("frame");
+        let occ = occupied(&g, &f);
+        let holes = enclosed(&occ, 0, &dist2(&occ), &g, &f, 20.0, 4.0);
+        assert!(!is_on(&holes, &f, 35, 20));
     }
 
     #[test]
@@ -315,15 +360,20 @@ mod tests {
         let f = Frame::new(&g, 6).expect("frame");
         let occ = occupied(&g, &f);
         let d2 = dist2(&occ);
-        assert!(!is_on(&enclosed(&occ, 0, &d2, &g, &f, 30.0), &f, 30, 20));
-        // Closing does not seal the dashes either.
         assert!(!is_on(
-            &enclosed(&close(&d2, 3), 0, &d2, &g, &f, 30.0),
+            &enclosed(&occ, 0, &d2, &g, &f, 30.0, 4.0),
             &f,
             30,
             20
         ));
-        let holes = enclosed(&within(&d2, 3), 3, &d2, &g, &f, 30.0);
+        // Closing does not seal the dashes either.
+        assert!(!is_on(
+            &enclosed(&close(&d2, 3), 0, &d2, &g, &f, 30.0, 4.0),
+            &f,
+            30,
+            20
+        ));
+        let holes = enclosed(&within(&d2, 3), 3, &d2, &g, &f, 30.0, 4.0);
         assert!(is_on(&holes, &f, 30, 20) && is_on(&holes, &f, 12, 12));
         assert!(!is_on(&holes, &f, 30, 5) && !is_on(&holes, &f, 5, 20));
     }

@@ -114,9 +114,9 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
     let hollow_width = cells(p.max_hollow_width_m);
     // Interiors of closed outlines, and of outlines with gaps (sealed by growing the occupied
     // cells, which fills narrow interiors outright, hence both).
-    let inner = masks::enclosed(&closed, 0, &occ_d2, grid, &frame, hollow_width);
+    let inner = masks::enclosed(&closed, 0, &occ_d2, grid, &frame, hollow_width, wall);
     let sealed = masks::within(&occ_d2, gap_r);
-    let gappy = masks::enclosed(&sealed, gap_r, &occ_d2, grid, &frame, hollow_width);
+    let gappy = masks::enclosed(&sealed, gap_r, &occ_d2, grid, &frame, hollow_width, wall);
     let pockets = masks::unseen_pockets(grid, &frame);
     let solid = masks::union(
         &masks::union(&closed, &inner),
@@ -130,7 +130,11 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
         sizes[l.0[0] as usize] += 1;
     }
     let pad = f64::from(frame.pad);
-    let solid_at = |q: Point2| masks::is_on(&solid, &frame, q.x.floor() as i64, q.y.floor() as i64);
+    let solid_at = |q: Point2| {
+        let (cx, cy) = (q.x.floor() as i64, q.y.floor() as i64);
+        grid.in_bounds(cx, cy)
+            .then(|| masks::is_on(&solid, &frame, cx, cy))
+    };
 
     let mut found: Vec<(Rect, Vec<Point2>)> = Vec::new();
     for contour in find_contours::<i32>(&cores) {
@@ -171,11 +175,18 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
                 wall.max(1.0),
             )
             .into_iter()
-            .map(|r| (r, None))
+            .map(|r| {
+                (
+                    rects::extend_dense(&r, in_blob, usize::from(open_r) + 1),
+                    None,
+                )
+            })
             .collect()
         };
         for (r, edge) in pieces {
-            let r = rects::trim_walls(&r, solid_at, wall);
+            // Giving back the wall strip can leave the ends overhanging (the strip reaches past
+            // them), so the ends are trimmed to the shelf again.
+            let r = rects::trim_sparse(&rects::trim_walls(&r, solid_at, wall), in_blob);
             let (length, depth) = (2.0 * r.a * res, 2.0 * r.b * res);
             if length < p.min_shelf_length_m
                 || depth < p.max_wall_thickness_m

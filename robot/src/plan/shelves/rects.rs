@@ -279,6 +279,27 @@ pub(super) fn trim_sparse(r: &Rect, inside: impl Fn(Point2) -> bool) -> Rect {
     }
 }
 
+/// Pushes each side outwards, by at most `max` cells, over layers the blob covers at least
+/// half: a rectangle cut out of a blob stops short of the corners the opening rounded off.
+pub(super) fn extend_dense(r: &Rect, inside: impl Fn(Point2) -> bool, max: usize) -> Rect {
+    let mut by = [0.0; 4];
+    for (k, by) in by.iter_mut().enumerate() {
+        let s = r.side(k);
+        let n = (2.0 * s.half_len).round().max(1.0) as usize;
+        for layer in 0..max {
+            let depth = s.offset + layer as f64 + 0.5;
+            let covered = (0..n)
+                .filter(|&i| inside(r.c + s.n * depth + s.d * (i as f64 + 0.5 - s.half_len)))
+                .count();
+            if 2 * covered < n {
+                break;
+            }
+            *by -= 1.0;
+        }
+    }
+    r.shrink(by)
+}
+
 /// Half-open cell ranges of a rectangle in a row-major boolean raster.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Cells {
@@ -329,9 +350,10 @@ fn largest_rectangle(solid: &[bool], nx: usize, ny: usize) -> Option<Cells> {
 /// Where a rectangle's side has absorbed the wall it stands against (morphological opening keeps
 /// a wall strip wherever a shelf backs onto it), moves the side back to the wall's inner face.
 /// The wall is recognised beyond the rectangle's ends, where it continues on its own: a thin band
-/// of `solid` cells along the side's line with nothing solid outside it. Its thickness there,
-/// at most `max_wall` cells, is what the side gives back.
-pub(super) fn trim_walls(r: &Rect, solid: impl Fn(Point2) -> bool, max_wall: f64) -> Rect {
+/// of solid cells along the side's line with nothing solid outside it. Its thickness there, at
+/// most `max_wall` cells, is what the side gives back. `solid` is `None` off the map, where
+/// nothing can be told.
+pub(super) fn trim_walls(r: &Rect, solid: impl Fn(Point2) -> Option<bool>, max_wall: f64) -> Rect {
     let limit = max_wall.ceil() as usize;
     let probe = limit.max(4);
     let mut by = [0.0; 4];
@@ -343,11 +365,12 @@ pub(super) fn trim_walls(r: &Rect, solid: impl Fn(Point2) -> bool, max_wall: f64
             for j in 0..probe {
                 let t = end * (s.half_len + 1.5 + j as f64);
                 let base = r.c + s.d * t + s.n * s.offset;
-                if solid(base + s.n * 0.5) {
+                let inner = solid(base - s.n * 0.5);
+                if inner.is_none() || solid(base + s.n * 0.5) == Some(true) {
                     continue;
                 }
                 let run = (0..=limit)
-                    .take_while(|&m| solid(base - s.n * (m as f64 + 0.5)))
+                    .take_while(|&m| solid(base - s.n * (m as f64 + 0.5)) == Some(true))
                     .count();
                 match run {
                     0 => clear += 1,
@@ -378,6 +401,14 @@ mod tests {
 
     fn at(f: impl Fn(i64, i64) -> bool) -> impl Fn(Point2) -> bool {
         move |p: Point2| f(p.x.floor() as i64, p.y.floor() as i64)
+    }
+
+    /// As [`at`], on a map covering `0..n` in both axes.
+    fn on_map(f: impl Fn(i64, i64) -> bool, n: i64) -> impl Fn(Point2) -> Option<bool> {
+        move |p: Point2| {
+            let (x, y) = (p.x.floor() as i64, p.y.floor() as i64);
+            (x >= 0 && y >= 0 && x < n && y < n).then(|| f(x, y))
+        }
     }
 
     fn centres(f: impl Fn(i64, i64) -> bool, n: i64) -> Vec<Point2> {
@@ -498,6 +529,22 @@ mod tests {
     }
 
     #[test]
+    fn extension_restores_rounded_ends() {
+        // A 40×10 block whose right end is rounded, cut out 3 cells short.
+        let shape = move |x: i64, y: i64| {
+            block(0, 0, 37, 10)(x, y) || (block(37, 0, 40, 10)(x, y) && (2..8).contains(&y))
+        };
+        let r = Rect::from_extents(Point2::new(1.0, 0.0), 0.0, 37.0, 0.0, 10.0);
+        let e = extend_dense(&r, at(shape), 5);
+        assert!(
+            (e.a - 20.0).abs() < 1e-9 && (e.c.x - 20.0).abs() < 1e-9,
+            "{e:?}"
+        );
+        assert!((e.b - 5.0).abs() < 1e-9);
+        assert_eq!(extend_dense(&r, at(shape), 0), r);
+    }
+
+    #[test]
     fn largest_rectangle_finds_the_block() {
         let (nx, ny) = (6, 4);
         let mut s = vec![false; nx * ny];
@@ -526,14 +573,22 @@ mod tests {
         // swallowed the wall strip behind the shelf.
         let solid = move |x: i64, y: i64| block(0, 0, 100, 3)(x, y) || block(30, 3, 70, 15)(x, y);
         let r = Rect::from_extents(Point2::new(1.0, 0.0), 30.0, 70.0, 0.0, 15.0);
-        let t = trim_walls(&r, at(solid), 4.0);
+        let t = trim_walls(&r, on_map(solid, 100), 4.0);
         assert!(
             (t.b - 6.0).abs() < 1e-9 && (t.c.y - 9.0).abs() < 1e-9,
             "{t:?}"
         );
         assert!((t.a - 20.0).abs() < 1e-9);
         // A free-standing block keeps its sides.
-        let alone = trim_walls(&r, at(block(30, 0, 70, 15)), 4.0);
+        let alone = trim_walls(&r, on_map(block(30, 0, 70, 15), 100), 4.0);
         assert_eq!(alone, r);
+        // In a corner, the wall is seen at one end only; off the map nothing counts.
+        let corner = move |x: i64, y: i64| block(0, 0, 100, 3)(x, y) || block(0, 3, 40, 15)(x, y);
+        let r = Rect::from_extents(Point2::new(1.0, 0.0), 0.0, 40.0, 0.0, 15.0);
+        let t = trim_walls(&r, on_map(corner, 100), 4.0);
+        assert!(
+            (t.b - 6.0).abs() < 1e-9 && (t.a - 20.0).abs() < 1e-9,
+            "{t:?}"
+        );
     }
 }
