@@ -78,7 +78,16 @@ fn assert_path_consistent(
     path
 }
 
-/// Free points (clearance a little above R) drawn uniformly from the map.
+/// Whether the robot fits in cell `(cx, cy)` with `margin` to spare: clear of obstacles and of
+/// the map border (outside the map is unknown, so an obstacle).
+fn fits(g: &OccupancyGrid, c: &Clearance, cx: i64, cy: i64, margin: f64) -> bool {
+    let res = g.resolution();
+    let inside = |v: i64, n: usize| (v as f64 + 0.5).min(n as f64 - v as f64 - 0.5) * res;
+    let need = R + margin;
+    c.at_cell(cx, cy) >= need && inside(cx, g.width()) >= need && inside(cy, g.height()) >= need
+}
+
+/// Free points (a little room to spare around the robot) drawn uniformly from the map.
 fn free_points(g: &OccupancyGrid, c: &Clearance, n: usize, seed: u64) -> Vec<Point2> {
     let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(n);
@@ -87,7 +96,7 @@ fn free_points(g: &OccupancyGrid, c: &Clearance, n: usize, seed: u64) -> Vec<Poi
             rng.random_range(0..g.width() as i64),
             rng.random_range(0..g.height() as i64),
         );
-        if c.at_cell(cx, cy) >= R + 0.05 {
+        if fits(g, c, cx, cy, 0.05) {
             out.push(g.cell_center(cx, cy));
         }
     }
@@ -464,4 +473,71 @@ fn rotated_map_origin_and_points_off_the_map() {
         vec![vec![None, None], vec![Some(cost), None]]
     );
     assert!(tg.path(a, off).is_none());
+}
+
+/// Labels the 4-connected regions of map cells where the robot fits. Every lattice move crosses
+/// only such cells, 4-connected, so points in different regions can have no length.
+fn fine_regions(g: &OccupancyGrid, c: &Clearance) -> Vec<u32> {
+    let (w, h) = (g.width(), g.height());
+    let mut label = vec![u32::MAX; w * h];
+    let mut next = 0;
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        let (sx, sy) = ((start % w) as i64, (start / w) as i64);
+        if label[start] != u32::MAX || !fits(g, c, sx, sy, 0.0) {
+            continue;
+        }
+        label[start] = next;
+        stack.push((sx, sy));
+        while let Some((x, y)) = stack.pop() {
+            for (nx, ny) in [(x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)] {
+                if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                    continue;
+                }
+                let i = ny as usize * w + nx as usize;
+                if label[i] == u32::MAX && fits(g, c, nx, ny, 0.0) {
+                    label[i] = next;
+                    stack.push((nx, ny));
+                }
+            }
+        }
+        next += 1;
+    }
+    label
+}
+
+#[test]
+fn the_lattice_keeps_every_passage_of_the_shared_maps() {
+    for map in [
+        "vrai_store28/map.yaml",
+        "nav2_warehouse/warehouse.yaml",
+        "svl_warehouse/warehouse.yaml",
+        "willow_garage_2010/willow-2010-02-18-0.10.yaml",
+        "aws_bookstore/map.yaml",
+    ] {
+        let g = shared_map(map);
+        let c = Clearance::new(&g);
+        let tg = TravelGraph::new(&g, &c, &CostParams::default());
+        let regions = fine_regions(&g, &c);
+        let pts = free_points(&g, &c, 60, 9);
+        let region = |p: Point2| {
+            let (cx, cy) = g.world_to_cell(p);
+            regions[cy as usize * g.width() + cx as usize]
+        };
+        let m = tg.cost_matrix(&pts, &pts);
+        let mut lost = 0;
+        for (i, a) in pts.iter().enumerate() {
+            for (j, b) in pts.iter().enumerate() {
+                let connected = region(*a) == region(*b);
+                // Lattice moves are clear on the map, so a length implies a connection.
+                assert!(m[i][j].is_none() || connected, "{map}: {a:?}→{b:?}");
+                lost += usize::from(connected && m[i][j].is_none());
+            }
+        }
+        eprintln!(
+            "{map}: {lost} of {} connected pairs unreachable on the lattice",
+            60 * 60
+        );
+        assert_eq!(lost, 0, "{map}");
+    }
 }
