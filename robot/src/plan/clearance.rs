@@ -19,29 +19,27 @@ pub struct Clearance {
 }
 
 impl Clearance {
-    /// Exact Euclidean distance transform of the grid's non-free cells.
+    /// Exact Euclidean distance transform of the grid's non-free cells. Outside the map counts
+    /// as an obstacle too (the robot's body must stay on the map), so the transform runs on the
+    /// grid padded by one obstacle cell on every side.
     pub fn new(grid: &OccupancyGrid) -> Self {
         let (w, h) = (grid.width(), grid.height());
-        let mut obstacles = GrayImage::new(w as u32, h as u32);
+        let mut obstacles = GrayImage::from_pixel(w as u32 + 2, h as u32 + 2, Luma([255]));
         for (i, c) in grid.cells().iter().enumerate() {
-            if *c != Cell::Free {
-                obstacles.put_pixel((i % w) as u32, (i / w) as u32, Luma([255]));
+            if *c == Cell::Free {
+                obstacles.put_pixel((i % w) as u32 + 1, (i / w) as u32 + 1, Luma([0]));
             }
         }
         let sq = imageproc::distance_transform::euclidean_squared_distance_transform(&obstacles);
         let res = grid.resolution();
-        let dist = sq
-            .pixels()
-            .map(|p| {
-                let d = p.0[0].sqrt();
+        let mut dist = Vec::with_capacity(w * h);
+        for cy in 0..h as u32 {
+            for cx in 0..w as u32 {
+                let d = sq.get_pixel(cx + 1, cy + 1).0[0].sqrt();
                 // Centre-to-centre distance less half a cell: distance to the obstacle's edge.
-                if d == 0.0 {
-                    0.0
-                } else {
-                    ((d - 0.5) * res) as f32
-                }
-            })
-            .collect();
+                dist.push(if d == 0.0 { 0.0 } else { ((d - 0.5) * res) as f32 });
+            }
+        }
         Self {
             width: w,
             height: h,
@@ -87,16 +85,25 @@ mod tests {
 
     #[test]
     fn distance_to_a_wall() {
-        let mut g = OccupancyGrid::new(40, 10, 0.05, Pose2::default(), Cell::Free);
-        for cy in 0..10 {
+        let mut g = OccupancyGrid::new(40, 40, 0.05, Pose2::default(), Cell::Free);
+        for cy in 0..40 {
             g.set(0, cy, Cell::Occupied);
         }
         let c = Clearance::new(&g);
-        assert_eq!(c.at_cell(0, 5), 0.0);
+        assert_eq!(c.at_cell(0, 20), 0.0);
         // Cell 10's centre is 10 cells from cell 0's centre, 9.5 cells from its edge.
-        assert!((c.at_cell(10, 5) - 9.5 * 0.05).abs() < 1e-6);
-        assert!(c.cell_fits(10, 5, 0.25) && !c.cell_fits(4, 5, 0.25));
-        assert_eq!(c.at_cell(-1, 5), 0.0);
+        assert!((c.at_cell(10, 20) - 9.5 * 0.05).abs() < 1e-6);
+        assert!(c.cell_fits(10, 20, 0.25) && !c.cell_fits(4, 20, 0.25));
+        assert_eq!(c.at_cell(-1, 20), 0.0);
+    }
+
+    #[test]
+    fn the_map_edge_is_an_obstacle() {
+        let g = OccupancyGrid::new(20, 20, 0.1, Pose2::default(), Cell::Free);
+        let c = Clearance::new(&g);
+        // Cell 0's centre is one cell from the padding's centre: half a cell from the edge.
+        assert!((c.at_cell(0, 10) - 0.05).abs() < 1e-6);
+        assert!((c.at_cell(10, 10) - 0.95).abs() < 1e-6);
     }
 
     #[test]

@@ -3,6 +3,7 @@
 
 pub mod clearance;
 pub mod costs;
+pub mod planner;
 
 pub mod render;
 pub mod report;
