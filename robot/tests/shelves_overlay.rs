@@ -67,9 +67,26 @@ fn overlays() {
     let Ok(out) = std::env::var("SHELVES_OVERLAY_DIR") else {
         return;
     };
-    for (d, y) in MAPS {
-        let m = shared::map_io::load_ros_map(&maps().join(d).join(y)).unwrap();
-        let g = &m.grid;
+    let mut grids: Vec<(String, OccupancyGrid)> = MAPS
+        .iter()
+        .map(|(d, y)| {
+            let m = shared::map_io::load_ros_map(&maps().join(d).join(y)).unwrap();
+            (d.to_string(), m.grid)
+        })
+        .collect();
+    for slam in [false, true] {
+        let p = robot::synth::SynthParams {
+            seed: 0,
+            slam_artefacts: slam,
+            ..Default::default()
+        };
+        grids.push((
+            format!("synth0_{slam}"),
+            robot::synth::generate(&p).unwrap().grid,
+        ));
+    }
+    for (d, g) in &grids {
+        let d = d.as_str();
         let t = std::time::Instant::now();
         let shelves = extract_shelves(g, &ShelfParams::default());
         let dt = t.elapsed();

@@ -26,7 +26,7 @@ use masks::Frame;
 use rects::Rect;
 use serde::{Deserialize, Serialize};
 use shared::geometry::Point2;
-use shared::map::OccupancyGrid;
+use shared::map::{Cell, OccupancyGrid};
 
 /// Extraction thresholds, all in metres, converted to cells with the grid's resolution.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -132,8 +132,11 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
     let pad = f64::from(frame.pad);
     let solid_at = |q: Point2| {
         let (cx, cy) = (q.x.floor() as i64, q.y.floor() as i64);
-        grid.in_bounds(cx, cy)
-            .then(|| masks::is_on(&solid, &frame, cx, cy))
+        if masks::is_on(&solid, &frame, cx, cy) {
+            Some(true)
+        } else {
+            (grid.get(cx, cy) == Cell::Free).then_some(false)
+        }
     };
 
     let mut found: Vec<(Rect, Vec<Point2>)> = Vec::new();

@@ -351,8 +351,9 @@ fn largest_rectangle(solid: &[bool], nx: usize, ny: usize) -> Option<Cells> {
 /// a wall strip wherever a shelf backs onto it), moves the side back to the wall's inner face.
 /// The wall is recognised beyond the rectangle's ends, where it continues on its own: a thin band
 /// of solid cells along the side's line with nothing solid outside it. Its thickness there, at
-/// most `max_wall` cells, is what the side gives back. `solid` is `None` off the map, where
-/// nothing can be told.
+/// most `max_wall` cells, is what the side gives back. `solid` tells solid (`Some(true)`) from
+/// free (`Some(false)`) and is `None` where nothing can be told: off the map, or unknown space
+/// such as the outside of the building.
 pub(super) fn trim_walls(r: &Rect, solid: impl Fn(Point2) -> Option<bool>, max_wall: f64) -> Rect {
     let limit = max_wall.ceil() as usize;
     let probe = limit.max(4);
