@@ -13,6 +13,10 @@ pub(super) const ON: u8 = 255;
 /// an outlined shelf (the free cells are the sensor's blur just inside the outline).
 const UNSEEN_FREE_SHARE: f64 = 0.1;
 
+/// An enclosed region is an outline's inside only if at least this much of the band of 1.5
+/// cells round it is occupied: half of what a solid outline one cell thick fills.
+const RIM_OCCUPIED_SHARE: f64 = 1.0 / 3.0;
+
 /// An unknown region whose boundary is at least this much occupied is an outlined interior.
 const POCKET_OUTLINE_SHARE: f64 = 0.6;
 
@@ -209,6 +213,20 @@ pub(super) fn enclosed(
             }])
         });
         let d2 = dist2(&local);
+        // The region's rim (where the barrier began before it grew) must be mostly occupied:
+        // an outline with gaps, not a ring of speckle that the growing happened to close.
+        let (rim_lo, rim_hi) = (f64::from(grown).powi(2), (f64::from(grown) + 1.5).powi(2));
+        let (mut rim, mut occupied) = (0u32, 0u32);
+        for (x, y, d) in d2.enumerate_pixels() {
+            if d.0[0] > rim_lo && d.0[0] <= rim_hi {
+                rim += 1;
+                let (cx, cy) = frame.cell(x + x0, y + y0);
+                occupied += u32::from(grid.get(cx, cy) == Cell::Occupied);
+            }
+        }
+        if f64::from(occupied) < RIM_OCCUPIED_SHARE * f64::from(rim) {
+            continue;
+        }
         if !unseen {
             // A free region is an outline's inside only if free space lies just beyond its
             // boundary, one wall's thickness out; a pocket between solid blocks is not.

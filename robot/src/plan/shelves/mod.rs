@@ -164,8 +164,8 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
                 .pixel(q.x.floor() as i64, q.y.floor() as i64)
                 .is_some_and(|(x, y)| labels.get_pixel(x, y).0[0] == label)
         };
-        let pieces: Vec<(Rect, Option<&[Point2]>)> = if fill >= p.min_fill {
-            vec![(rects::trim_sparse(&rect, in_blob), Some(&pts))]
+        let pieces: Vec<Rect> = if fill >= p.min_fill {
+            vec![rects::trim_sparse(&rect, in_blob)]
         } else {
             let simple = outline::simplify_closed(&pts, cells(p.contour_tolerance_m).max(1.0));
             let Some(frame_rect) = rects::fit_along(&pts, rects::dominant_axis(&simple)) else {
@@ -178,15 +178,10 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
                 wall.max(1.0),
             )
             .into_iter()
-            .map(|r| {
-                (
-                    rects::extend_dense(&r, in_blob, usize::from(open_r) + 1),
-                    None,
-                )
-            })
+            .map(|r| rects::extend_dense(&r, in_blob, usize::from(open_r) + 1))
             .collect()
         };
-        for (r, edge) in pieces {
+        for r in pieces {
             // Giving back the wall strip can leave the ends overhanging (the strip reaches past
             // them), so the ends are trimmed to the shelf again.
             let r = rects::trim_sparse(&rects::trim_walls(&r, solid_at, wall), in_blob);
@@ -197,10 +192,10 @@ pub fn extract_shelves(grid: &OccupancyGrid, p: &ShelfParams) -> Vec<Shelf> {
             {
                 continue;
             }
-            let outline = edge
+            let outline = outline::trace_within(&r, |q| solid_at(q) == Some(true))
                 .map(|e| {
                     let simple =
-                        outline::ccw(outline::simplify_closed(e, cells(p.contour_tolerance_m)));
+                        outline::ccw(outline::simplify_closed(&e, cells(p.contour_tolerance_m)));
                     outline::clip(&outline::grow(&simple, 0.5), &r)
                 })
                 .filter(|o| o.len() >= 3)

@@ -2,9 +2,43 @@
 //! to a shelf's rectangle.
 
 use super::rects::Rect;
+use image::{GrayImage, Luma};
+use imageproc::contours::{find_contours, BorderType};
 use imageproc::geometry::approximate_polygon_dp;
 use imageproc::point::Point;
 use shared::geometry::Point2;
+
+/// The edge of the solid cells inside `r` (the shelf's outline with its true corners, which
+/// the opening that isolated the shelf rounded off), as pixel centres in cell coordinates.
+pub(super) fn trace_within(r: &Rect, solid: impl Fn(Point2) -> bool) -> Option<Vec<Point2>> {
+    let c = r.corners();
+    let lo = c
+        .iter()
+        .fold(c[0], |m, p| Point2::new(m.x.min(p.x), m.y.min(p.y)));
+    let hi = c
+        .iter()
+        .fold(c[0], |m, p| Point2::new(m.x.max(p.x), m.y.max(p.y)));
+    let (x0, y0) = (lo.x.floor() - 1.0, lo.y.floor() - 1.0);
+    let (w, h) = (hi.x.ceil() - x0 + 2.0, hi.y.ceil() - y0 + 2.0);
+    if !(w.is_finite() && h.is_finite()) || w * h > 64e6 {
+        return None;
+    }
+    let mask = GrayImage::from_fn(w as u32, h as u32, |x, y| {
+        let q = Point2::new(x0 + f64::from(x) + 0.5, y0 + f64::from(y) + 0.5);
+        let inside = (0..4).all(|k| r.beyond(k, q) <= 0.0);
+        Luma([if inside && solid(q) { 255 } else { 0 }])
+    });
+    let edge = find_contours::<i32>(&mask)
+        .into_iter()
+        .filter(|e| e.border_type == BorderType::Outer)
+        .max_by_key(|e| e.points.len())?;
+    Some(
+        edge.points
+            .iter()
+            .map(|p| Point2::new(x0 + f64::from(p.x) + 0.5, y0 + f64::from(p.y) + 0.5))
+            .collect(),
+    )
+}
 
 /// Twice the signed area; positive for counter-clockwise polygons.
 pub(super) fn signed_area2(poly: &[Point2]) -> f64 {
@@ -136,6 +170,18 @@ mod tests {
         let s = simplify_closed(&curve, 0.5);
         assert_eq!(s.len(), 4, "{s:?}");
         assert!((signed_area2(&s) - 200.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn traces_the_solid_part_of_a_rectangle() {
+        let r = Rect::from_extents(Point2::new(1.0, 0.0), 10.0, 20.0, 5.0, 9.0);
+        // Solid everywhere: the edge runs through the centres of the rectangle's border cells.
+        let e = ccw(simplify_closed(
+            &trace_within(&r, |_| true).expect("edge"),
+            0.5,
+        ));
+        assert!((signed_area2(&e) - 2.0 * 9.0 * 3.0).abs() < 1e-9, "{e:?}");
+        assert!(trace_within(&r, |_| false).is_none());
     }
 
     #[test]

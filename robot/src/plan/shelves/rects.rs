@@ -240,7 +240,7 @@ pub(super) fn split(
 /// Cuts off the layers along each side that the blob covers only sparsely: pillars, clutter or
 /// a stray bit of wall merged onto a shelf's side would otherwise widen its box.
 pub(super) fn trim_sparse(r: &Rect, inside: impl Fn(Point2) -> bool) -> Rect {
-    const MIN_COVER: f64 = 0.25;
+    const MIN_COVER: f64 = 0.15;
     let nx = (2.0 * r.a).ceil().max(1.0) as usize;
     let ny = (2.0 * r.b).ceil().max(1.0) as usize;
     let (u, v) = (r.u, r.v());
