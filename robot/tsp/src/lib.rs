@@ -12,7 +12,9 @@ mod branch;
 mod heldkarp;
 mod localsearch;
 mod matrix;
+mod onetree;
 mod solver;
+mod symmetric_ls;
 pub mod tsplib;
 mod twins;
 

@@ -111,6 +111,9 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
         return finish(best, len);
     }
 
+    if n >= 8 && m.is_symmetric() {
+        return finish_sym(m, opts, start, deadline);
+    }
     // Assignment bound, and patching its cycles into a first tour.
     let ap = assignment::solve(m);
     let mut lower = ap.value;
@@ -237,4 +240,47 @@ fn reverse(order: &[usize]) -> Vec<usize> {
         r[1..].reverse();
     }
     r
+}
+
+/// Symmetric instances: 2-opt/Or-opt upper bound, 1-tree bound and its branch-and-bound.
+fn finish_sym(m: &Matrix, opts: &SolveOptions, start: Instant, deadline: Instant) -> Solution {
+    let n = m.n();
+    let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    let neighbours: Vec<Vec<usize>> = (0..n)
+        .map(|i| {
+            let mut v: Vec<usize> = (0..n).filter(|&j| j != i).collect();
+            v.sort_by_key(|&j| (m.cost(i, j), j));
+            v.truncate(10);
+            v
+        })
+        .collect();
+    let mut tour = greedy(m, 0);
+    crate::symmetric_ls::improve(m, &mut tour, &neighbours, &mut rng, 200 * n, deadline);
+    let mut search = crate::onetree::SymSearch::new(m, tour, deadline);
+    let lower;
+    if let Some((value, pi)) = search.root(100 * n.max(20)) {
+        let root = ceil_bound(value);
+        lower = if root >= search.best_len {
+            root
+        } else {
+            search.explore(&pi, root);
+            if search.timed_out {
+                root.max(search.open_min.min(search.best_len))
+            } else {
+                search.best_len
+            }
+        };
+    } else {
+        lower = search.best_len;
+    }
+    let tour = rotate_to_zero(search.best_tour.clone());
+    let length = tour_length(m, &tour);
+    let lower_bound = lower.min(length);
+    Solution {
+        proven_optimal: lower_bound == length,
+        tour,
+        length,
+        lower_bound,
+        seconds: start.elapsed().as_secs_f64(),
+    }
 }
