@@ -1,7 +1,7 @@
 //! `robot plan`: plan the shelf tour for a map and write tour.json, plan.png and report.json.
 
 use crate::plan::clearance::Clearance;
-use crate::plan::planner::{PlanParams, Planner};
+use crate::plan::planner::{atsp_text, PlanParams, Planner};
 use crate::plan::render::{render, PlanDrawing};
 use crate::plan::report::{table_one, ModeFigures, Modes, Report};
 use anyhow::{bail, Context, Result};
@@ -103,6 +103,11 @@ pub fn run(a: Args) -> Result<()> {
     std::fs::write(&tour_path, serde_json::to_string_pretty(&chosen.tour)?)
         .with_context(|| format!("writing {}", tour_path.display()))?;
 
+    for p in [&line, &contour] {
+        let path = a.out.join(format!("{}.atsp", p.mode.as_str()));
+        std::fs::write(&path, atsp_text(&format!("{map_name}-{}", p.mode.as_str()), &p.matrix))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     let boxes: Vec<[Point2; 4]> = planner.shelves().iter().map(|s| s.corners).collect();
     let seg_lines: Vec<&[Point2]> = chosen.tour.segments.iter().map(|s| &s.points[..]).collect();
     let con_lines: Vec<&[Point2]> = chosen.tour.connections.iter().map(|c| &c.points[..]).collect();

@@ -108,6 +108,8 @@ pub struct ModePlan {
     pub solve_seconds: f64,
     pub cost_seconds: f64,
     pub tour: Tour,
+    /// The ATSP the solver saw (node 0 the dock, node i the segment `order`-index i − 1), in mm.
+    pub matrix: tsp::Matrix,
 }
 
 /// Planning for the map, shared by every mode.
@@ -303,6 +305,7 @@ impl<'a> Planner<'a> {
             solve_seconds: sol.seconds,
             cost_seconds,
             tour,
+            matrix,
         })
     }
 
@@ -318,7 +321,7 @@ impl<'a> Planner<'a> {
         let mut tour_segments = Vec::with_capacity(order.len());
         let mut connections = Vec::with_capacity(order.len() + 1);
         let mut waypoints: Vec<Waypoint> = Vec::new();
-        let mut push = |wps: Vec<Waypoint>, out: &mut Vec<Waypoint>| {
+        let push = |wps: Vec<Waypoint>, out: &mut Vec<Waypoint>| {
             for w in wps {
                 let dup = out
                     .last()
@@ -423,4 +426,23 @@ fn free_regions(clearance: &Clearance, radius: f64) -> Regions {
         }
     }
     Regions { width: w, labels }
+}
+
+/// The ATSP in TSPLIB form (`FULL_MATRIX`), so a plan's solver run can be reproduced with
+/// `robot solve` or handed to another solver.
+pub fn atsp_text(name: &str, m: &tsp::Matrix) -> String {
+    use std::fmt::Write;
+    let n = m.n();
+    let mut s = format!(
+        "NAME: {name}\nTYPE: ATSP\nCOMMENT: shelf tour, node 0 = dock, costs in mm\nDIMENSION: {n}\n\
+         EDGE_WEIGHT_TYPE: EXPLICIT\nEDGE_WEIGHT_FORMAT: FULL_MATRIX\nEDGE_WEIGHT_SECTION\n"
+    );
+    for i in 0..n {
+        let row: Vec<String> = (0..n)
+            .map(|j| if i == j { "0".to_string() } else { m.cost(i, j).to_string() })
+            .collect();
+        let _ = writeln!(s, "{}", row.join(" "));
+    }
+    s.push_str("EOF\n");
+    s
 }

@@ -26,7 +26,7 @@ const LABEL_BG: Rgb<u8> = Rgb([255, 255, 210]);
 /// Renders the drawing; small maps are scaled up so numbers stay legible.
 pub fn render(d: &PlanDrawing) -> RgbImage {
     let (w, h) = (d.grid.width(), d.grid.height());
-    let scale = (1200 / w.max(h).max(1)).clamp(1, 4) as u32;
+    let scale = (1800 / w.max(h).max(1)).clamp(1, 4) as u32;
     let mut img = RgbImage::new(w as u32 * scale, h as u32 * scale);
     for cy in 0..h {
         for cx in 0..w {

@@ -17,15 +17,8 @@ use serde::{Deserialize, Serialize};
 use shared::geometry::Point2;
 use shared::map::{Cell, OccupancyGrid};
 
-/// Which path a shelf side is followed on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum SegmentMode {
-    /// Straight, parallel to a side of the shelf's bounding box.
-    Line,
-    /// Along the shelf's outline grown by the offset.
-    Contour,
-}
+/// Which path a shelf side is followed on (shared with the tour format).
+pub use shared::tour::SegmentMode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
