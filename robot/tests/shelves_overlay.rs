@@ -3,6 +3,8 @@
 
 use image::{Rgb, RgbImage};
 use imageproc::drawing::draw_line_segment_mut;
+use robot::plan::clearance::Clearance;
+use robot::plan::segments::{shelf_segments, SegmentMode, SegmentParams};
 use robot::plan::shelves::{extract_shelves, ShelfParams};
 use shared::geometry::Point2;
 use shared::map::{Cell, OccupancyGrid};
@@ -90,11 +92,36 @@ fn overlays() {
         let t = std::time::Instant::now();
         let shelves = extract_shelves(g, &ShelfParams::default());
         let dt = t.elapsed();
+        let t = std::time::Instant::now();
+        let clearance = Clearance::new(g);
+        let dc = t.elapsed();
         let mut img = render(g);
         for s in &shelves {
             poly(&mut img, g, &s.contour, true, Rgb([0, 90, 255]));
             poly(&mut img, g, &s.corners, true, Rgb([0, 200, 0]));
         }
+        for (mode, colour) in [
+            (SegmentMode::Line, Rgb([230, 0, 0])),
+            (SegmentMode::Contour, Rgb([230, 150, 0])),
+        ] {
+            let p = SegmentParams {
+                mode,
+                ..SegmentParams::default()
+            };
+            let t = std::time::Instant::now();
+            let segs = shelf_segments(g, &clearance, &shelves, &p);
+            let ds = t.elapsed();
+            for seg in &segs.segments {
+                poly(&mut img, g, &seg.points, false, colour);
+            }
+            let total: f64 = segs.segments.iter().map(|s| s.length).sum();
+            println!(
+                "{d} {mode:?}: {} segments, {total:.1} m, {} dropped entries, {ds:?}",
+                segs.segments.len(),
+                segs.dropped.len()
+            );
+        }
+        println!("{d}: clearance {dc:?}");
         img.save(PathBuf::from(&out).join(format!("{d}_shelves.png")))
             .unwrap();
         // SHELVES_CROP=map:x0:y0:x1:y1 (overlay pixels) also writes that window.
