@@ -3,8 +3,7 @@
 //!
 //! `cargo bench -p robot --bench plan_maps` (needs `../shared/data/maps` beside the checkout).
 
-use robot::plan::clearance::Clearance;
-use robot::plan::planner::{PlanParams, Planner};
+use robot::plan::planner::{Maps, PlanParams, Planner};
 use robot::synth::{generate, SynthParams};
 use shared::map::OccupancyGrid;
 use shared::map_io::load_ros_map;
@@ -48,8 +47,9 @@ fn main() {
         };
         let load = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let clearance = Clearance::new(&grid);
-        let planner = match Planner::new(&grid, &clearance, &name, PlanParams::default()) {
+        let cells = grid.width() * grid.height();
+        let maps = Maps::new(grid, &PlanParams::default());
+        let planner = match Planner::new(&maps, &name, PlanParams::default()) {
             Ok(p) => p,
             Err(e) => {
                 println!("{name:<32} {e}");
@@ -69,7 +69,7 @@ fn main() {
             Ok((line, contour)) => println!(
                 "{:<32} {:>9} {:>7} {:>5} {:>9.3} {:>9.3} {:>9.3} {:>7} {:>8.3}",
                 name,
-                grid.width() * grid.height(),
+                cells,
                 planner.shelves().len(),
                 line.segments.len(),
                 load,

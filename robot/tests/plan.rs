@@ -2,7 +2,7 @@
 //! direction, optimal ≤ greedy, lower bound ≤ length, everything in traversable space.
 
 use robot::plan::clearance::Clearance;
-use robot::plan::planner::{ModePlan, PlanError, PlanParams, Planner};
+use robot::plan::planner::{Maps, ModePlan, PlanError, PlanParams, Planner};
 use robot::synth::{generate, SynthParams};
 use shared::geometry::{Point2, Pose2};
 use shared::map::{Cell, OccupancyGrid};
@@ -46,7 +46,10 @@ fn check_mode_plan(grid: &OccupancyGrid, c: &Clearance, p: &ModePlan, name: &str
         assert!(!seen[k], "{name}: segment {k} visited twice");
         seen[k] = true;
     }
-    assert!(seen.iter().all(|&s| s), "{name}: a segment was never visited");
+    assert!(
+        seen.iter().all(|&s| s),
+        "{name}: a segment was never visited"
+    );
     assert_eq!(p.tour.segments.len(), n);
     for (ts, &k) in p.tour.segments.iter().zip(&p.optimal.order) {
         assert_eq!(
@@ -60,15 +63,24 @@ fn check_mode_plan(grid: &OccupancyGrid, c: &Clearance, p: &ModePlan, name: &str
     for (con, seg) in p.tour.connections.iter().zip(&p.tour.segments) {
         let first = con.points.first().copied().expect("connection has points");
         let last = con.points.last().copied().expect("connection has points");
-        assert!(first.dist(here) < 0.25, "{name}: connection starts off the robot");
-        assert!(last.dist(seg.points[0]) < 0.25, "{name}: connection misses its segment");
+        assert!(
+            first.dist(here) < 0.25,
+            "{name}: connection starts off the robot"
+        );
+        assert!(
+            last.dist(seg.points[0]) < 0.25,
+            "{name}: connection misses its segment"
+        );
         here = *seg.points.last().expect("segment has points");
     }
     assert!(
         p.greedy.length_m + 1e-6 >= p.optimal.length_m,
         "{name}: optimal worse than greedy"
     );
-    assert!(p.lower_bound_m <= p.optimal.length_m + 1e-6, "{name}: bound above length");
+    assert!(
+        p.lower_bound_m <= p.optimal.length_m + 1e-6,
+        "{name}: bound above length"
+    );
     assert!(p.optimal.length_m >= p.shelf_length_m);
     let r = p.tour.robot_radius_m;
     for s in &p.segments {
@@ -93,9 +105,10 @@ fn check_mode_plan(grid: &OccupancyGrid, c: &Clearance, p: &ModePlan, name: &str
 }
 
 fn plan_both(grid: &OccupancyGrid, name: &str) -> (ModePlan, ModePlan) {
-    let c = Clearance::new(grid);
-    let planner = Planner::new(grid, &c, name, PlanParams::default())
-        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let maps = Maps::new(grid.clone(), &PlanParams::default());
+    let (grid, c) = (&maps.nav, &maps.clearance);
+    let planner =
+        Planner::new(&maps, name, PlanParams::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
     let dock = planner
         .dock(&planner.segments(SegmentMode::Line).segments)
         .unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -105,8 +118,8 @@ fn plan_both(grid: &OccupancyGrid, name: &str) -> (ModePlan, ModePlan) {
     let contour = planner
         .plan_mode(SegmentMode::Contour, dock.pose)
         .unwrap_or_else(|e| panic!("{name}: {e}"));
-    check_mode_plan(grid, &c, &line, &format!("{name}/line"));
-    check_mode_plan(grid, &c, &contour, &format!("{name}/contour"));
+    check_mode_plan(grid, c, &line, &format!("{name}/line"));
+    check_mode_plan(grid, c, &contour, &format!("{name}/contour"));
     (line, contour)
 }
 
@@ -135,7 +148,10 @@ fn synthetic_stores_plan_optimally() {
             .expect("synthetic store");
             let name = format!("synth seed {seed} slam {slam}");
             let (line, contour) = plan_both(&store.grid, &name);
-            assert!(line.proven_optimal && contour.proven_optimal, "{name}: not proven");
+            assert!(
+                line.proven_optimal && contour.proven_optimal,
+                "{name}: not proven"
+            );
         }
     }
 }
@@ -148,9 +164,9 @@ fn no_shelves_is_an_error() {
             g.set(x, y, Cell::Occupied);
         }
     }
-    let c = Clearance::new(&g);
+    let maps = Maps::new(g, &PlanParams::default());
     assert!(matches!(
-        Planner::new(&g, &c, "empty", PlanParams::default()),
+        Planner::new(&maps, "empty", PlanParams::default()),
         Err(PlanError::NoShelves)
     ));
 }
@@ -158,12 +174,15 @@ fn no_shelves_is_an_error() {
 #[test]
 fn given_dock_must_be_free() {
     let store = generate(&SynthParams::default()).expect("store");
-    let c = Clearance::new(&store.grid);
     let shelf = store.truth.shelves[0].center;
     let params = PlanParams {
         dock: Some(Pose2::new(shelf.x, shelf.y, 0.0)),
         ..PlanParams::default()
     };
-    let planner = Planner::new(&store.grid, &c, "synth", params).expect("planner");
-    assert!(matches!(planner.dock(&[]), Err(PlanError::DockBlocked { .. })));
+    let maps = Maps::new(store.grid, &params);
+    let planner = Planner::new(&maps, "synth", params).expect("planner");
+    assert!(matches!(
+        planner.dock(&[]),
+        Err(PlanError::DockBlocked { .. })
+    ));
 }

@@ -49,8 +49,7 @@ fn synth_then_plan_writes_tour_png_and_report() {
     assert!(f("lower_bound_m") <= f("optimal_length_m") + 1e-6);
     assert!(f("optimal_length_m") <= f("greedy_length_m") + 1e-6);
     let tour: shared::tour::Tour =
-        serde_json::from_slice(&std::fs::read(out.join("tour.json")).expect("tour"))
-            .expect("tour");
+        serde_json::from_slice(&std::fs::read(out.join("tour.json")).expect("tour")).expect("tour");
     assert_eq!(tour.version, shared::tour::TOUR_FORMAT_VERSION);
     assert_eq!(
         tour.segments.len() as u64,

@@ -1,7 +1,6 @@
 //! `robot plan`: plan the shelf tour for a map and write tour.json, plan.png and report.json.
 
-use crate::plan::clearance::Clearance;
-use crate::plan::planner::{atsp_text, PlanParams, Planner};
+use crate::plan::planner::{atsp_text, Maps, PlanParams, Planner};
 use crate::plan::render::{render, PlanDrawing};
 use crate::plan::report::{table_one, ModeFigures, Modes, Report};
 use anyhow::{bail, Context, Result};
@@ -85,8 +84,8 @@ pub fn run(a: Args) -> Result<()> {
         .file_name()
         .map(|f| f.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let clearance = Clearance::new(&map.grid);
-    let planner = Planner::new(&map.grid, &clearance, &map_name, params)
+    let maps = Maps::new(map.grid, &params);
+    let planner = Planner::new(&maps, &map_name, params)
         .with_context(|| format!("planning {}", a.map.display()))?;
     let selected: SegmentMode = a.mode.into();
     let dock = planner.dock(&planner.segments(selected).segments)?;
@@ -105,14 +104,22 @@ pub fn run(a: Args) -> Result<()> {
 
     for p in [&line, &contour] {
         let path = a.out.join(format!("{}.atsp", p.mode.as_str()));
-        std::fs::write(&path, atsp_text(&format!("{map_name}-{}", p.mode.as_str()), &p.matrix))
-            .with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(
+            &path,
+            atsp_text(&format!("{map_name}-{}", p.mode.as_str()), &p.matrix),
+        )
+        .with_context(|| format!("writing {}", path.display()))?;
     }
     let boxes: Vec<[Point2; 4]> = planner.shelves().iter().map(|s| s.corners).collect();
     let seg_lines: Vec<&[Point2]> = chosen.tour.segments.iter().map(|s| &s.points[..]).collect();
-    let con_lines: Vec<&[Point2]> = chosen.tour.connections.iter().map(|c| &c.points[..]).collect();
+    let con_lines: Vec<&[Point2]> = chosen
+        .tour
+        .connections
+        .iter()
+        .map(|c| &c.points[..])
+        .collect();
     let img = render(&PlanDrawing {
-        grid: &map.grid,
+        grid: &maps.grid,
         shelves: &boxes,
         segments: &seg_lines,
         connections: &con_lines,
@@ -181,6 +188,11 @@ pub fn run(a: Args) -> Result<()> {
             report.unreachable_segments.len()
         );
     }
-    println!("  wrote {}, {}, {}", tour_path.display(), png_path.display(), report_path.display());
+    println!(
+        "  wrote {}, {}, {}",
+        tour_path.display(),
+        png_path.display(),
+        report_path.display()
+    );
     Ok(())
 }

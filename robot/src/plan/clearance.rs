@@ -37,7 +37,11 @@ impl Clearance {
             for cx in 0..w as u32 {
                 let d = sq.get_pixel(cx + 1, cy + 1).0[0].sqrt();
                 // Centre-to-centre distance less half a cell: distance to the obstacle's edge.
-                dist.push(if d == 0.0 { 0.0 } else { ((d - 0.5) * res) as f32 });
+                dist.push(if d == 0.0 {
+                    0.0
+                } else {
+                    ((d - 0.5) * res) as f32
+                });
             }
         }
         Self {

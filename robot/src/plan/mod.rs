@@ -3,6 +3,7 @@
 
 pub mod clearance;
 pub mod costs;
+pub mod denoise;
 pub mod planner;
 
 pub mod render;

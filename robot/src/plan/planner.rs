@@ -9,6 +9,7 @@
 
 use crate::plan::clearance::Clearance;
 use crate::plan::costs::{polyline_length, CostParams, TravelGraph};
+use crate::plan::denoise::remove_speckle;
 use crate::plan::segments::{shelf_segments, DroppedSide, Segment, SegmentParams};
 use crate::plan::shelves::{extract_shelves, Shelf, ShelfParams};
 use crate::plan::waypoints::resample;
@@ -31,6 +32,8 @@ pub struct PlanParams {
     pub costs: CostParams,
     /// Waypoint spacing along segments and connections.
     pub spacing_m: f64,
+    /// Non-free blobs smaller than this (m²) are SLAM speckle, ignored for navigation.
+    pub speckle_area_m2: f64,
     /// Dock pose; `None` picks one (see [`DockChoice`]).
     pub dock: Option<Pose2>,
     pub solver: tsp::SolveOptions,
@@ -43,6 +46,8 @@ impl Default for PlanParams {
             segments: SegmentParams::default(),
             costs: CostParams::default(),
             spacing_m: 0.30,
+            // 8 cells at 0.05 m: specks, not the smallest real obstacle (a 0.3 m pillar is 36).
+            speckle_area_m2: 0.02,
             dock: None,
             solver: tsp::SolveOptions::default(),
         }
@@ -112,6 +117,28 @@ pub struct ModePlan {
     pub matrix: tsp::Matrix,
 }
 
+/// The map as loaded, and the view of it the robot navigates on.
+pub struct Maps {
+    /// As loaded: shelves are extracted from this.
+    pub grid: OccupancyGrid,
+    /// Speckle removed: segments, costs and the dock are judged on this.
+    pub nav: OccupancyGrid,
+    /// Clearance of `nav`.
+    pub clearance: Clearance,
+}
+
+impl Maps {
+    pub fn new(grid: OccupancyGrid, params: &PlanParams) -> Self {
+        let nav = remove_speckle(&grid, params.speckle_area_m2);
+        let clearance = Clearance::new(&nav);
+        Self {
+            grid,
+            nav,
+            clearance,
+        }
+    }
+}
+
 /// Planning for the map, shared by every mode.
 pub struct Planner<'a> {
     grid: &'a OccupancyGrid,
@@ -124,18 +151,14 @@ pub struct Planner<'a> {
 }
 
 impl<'a> Planner<'a> {
-    /// Extracts shelves and prepares the travel graph. `clearance` must be of `grid`.
-    pub fn new(
-        grid: &'a OccupancyGrid,
-        clearance: &'a Clearance,
-        map_name: &str,
-        params: PlanParams,
-    ) -> Result<Self, PlanError> {
+    /// Extracts shelves and prepares the travel graph.
+    pub fn new(maps: &'a Maps, map_name: &str, params: PlanParams) -> Result<Self, PlanError> {
         let t = Instant::now();
-        let shelves = extract_shelves(grid, &params.shelves);
+        let shelves = extract_shelves(&maps.grid, &params.shelves);
         if shelves.is_empty() {
             return Err(PlanError::NoShelves);
         }
+        let (grid, clearance) = (&maps.nav, &maps.clearance);
         let graph = TravelGraph::new(grid, clearance, &params.costs);
         Ok(Self {
             grid,
@@ -199,7 +222,9 @@ impl<'a> Planner<'a> {
         let mut best: Option<(f64, i64, i64)> = None;
         for cy in 0..self.grid.height() as i64 {
             for cx in 0..self.grid.width() as i64 {
-                let Some(l) = labels.get(cx, cy) else { continue };
+                let Some(l) = labels.get(cx, cy) else {
+                    continue;
+                };
                 if region.is_some_and(|r| r != l) {
                     continue;
                 }
@@ -270,13 +295,16 @@ impl<'a> Planner<'a> {
         }
         let segments: Vec<Segment> = keep.iter().map(|&k| segs.segments[k].clone()).collect();
         // Node 0 is the dock, node i ≥ 1 is `segments[i - 1]`.
-        let nodes: Vec<usize> = std::iter::once(0).chain(keep.iter().map(|k| k + 1)).collect();
+        let nodes: Vec<usize> = std::iter::once(0)
+            .chain(keep.iter().map(|k| k + 1))
+            .collect();
         let n = nodes.len();
         let mut costs = vec![0i64; n * n];
         for (i, &a) in nodes.iter().enumerate() {
             for (j, &b) in nodes.iter().enumerate() {
                 if i != j {
-                    costs[i * n + j] = full[a][b].map_or(NO_PATH_MM, |m| (m * 1000.0).round() as i64);
+                    costs[i * n + j] =
+                        full[a][b].map_or(NO_PATH_MM, |m| (m * 1000.0).round() as i64);
                 }
             }
         }
@@ -335,8 +363,14 @@ impl<'a> Planner<'a> {
         for (leg, &k) in order.iter().enumerate() {
             let s = &segments[k];
             let start = s.points.first().copied().unwrap_or(here);
-            let path = self.graph.path(here, start).ok_or(PlanError::MissingPath(leg))?;
-            push(resample(&path, spacing, WaypointKind::Transit, None), &mut waypoints);
+            let path = self
+                .graph
+                .path(here, start)
+                .ok_or(PlanError::MissingPath(leg))?;
+            push(
+                resample(&path, spacing, WaypointKind::Transit, None),
+                &mut waypoints,
+            );
             connections.push(Connection {
                 length_m: polyline_length(&path),
                 points: path,
@@ -357,7 +391,10 @@ impl<'a> Planner<'a> {
             .graph
             .path(here, dock.position())
             .ok_or(PlanError::MissingPath(order.len()))?;
-        push(resample(&home, spacing, WaypointKind::Transit, None), &mut waypoints);
+        push(
+            resample(&home, spacing, WaypointKind::Transit, None),
+            &mut waypoints,
+        );
         connections.push(Connection {
             length_m: polyline_length(&home),
             points: home,
@@ -439,7 +476,13 @@ pub fn atsp_text(name: &str, m: &tsp::Matrix) -> String {
     );
     for i in 0..n {
         let row: Vec<String> = (0..n)
-            .map(|j| if i == j { "0".to_string() } else { m.cost(i, j).to_string() })
+            .map(|j| {
+                if i == j {
+                    "0".to_string()
+                } else {
+                    m.cost(i, j).to_string()
+                }
+            })
             .collect();
         let _ = writeln!(s, "{}", row.join(" "));
     }

@@ -81,7 +81,11 @@ pub fn table_one(m: &Modes) -> String {
     let row = |name: &str, a: f64, b: f64| format!("  {name:<12} {a:>10.1} {b:>13.1}\n");
     s += &row("Shelf", m.line.shelf_length_m, m.contour.shelf_length_m);
     s += &row("Greedy", m.line.greedy_length_m, m.contour.greedy_length_m);
-    s += &row("Optimal", m.line.optimal_length_m, m.contour.optimal_length_m);
+    s += &row(
+        "Optimal",
+        m.line.optimal_length_m,
+        m.contour.optimal_length_m,
+    );
     s += &format!(
         "  {:<12} {:>10.2} {:>13.2}\n",
         "% diff GO", m.line.diff_go_percent, m.contour.diff_go_percent
@@ -90,7 +94,11 @@ pub fn table_one(m: &Modes) -> String {
         "  {:<12} {:>10} {:>13}\n",
         "proven",
         if m.line.proven_optimal { "yes" } else { "no" },
-        if m.contour.proven_optimal { "yes" } else { "no" }
+        if m.contour.proven_optimal {
+            "yes"
+        } else {
+            "no"
+        }
     );
     s
 }
