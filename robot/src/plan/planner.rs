@@ -179,7 +179,7 @@ impl<'a> Planner<'a> {
     pub fn segments(&self, mode: SegmentMode) -> crate::plan::segments::Segments {
         let p = SegmentParams {
             mode,
-            ..self.params.segments.clone()
+            ..self.params.segments
         };
         shelf_segments(self.grid, self.clearance, &self.shelves, &p)
     }
