@@ -130,10 +130,22 @@ fn shared_maps_with_shelving_plan() {
         "aws_bookstore/map.yaml",
         "nav2_warehouse/warehouse.yaml",
         "svl_warehouse/warehouse.yaml",
+        "nav2_depot/depot.yaml",
+        "aws_small_warehouse_005/map.yaml",
     ] {
         let (line, _) = plan_both(&map(m), m);
         assert!(line.proven_optimal, "{m}: not proven optimal");
     }
+}
+
+#[test]
+fn an_office_map_has_no_shelves() {
+    let g = map("willow_garage_2010/willow-2010-02-18-0.10.yaml");
+    let maps = Maps::new(g, &PlanParams::default());
+    assert!(matches!(
+        Planner::new(&maps, "willow", PlanParams::default()),
+        Err(PlanError::NoShelves)
+    ));
 }
 
 #[test]
