@@ -271,7 +271,16 @@ fn finish_sym(m: &Matrix, opts: &SolveOptions, start: Instant, deadline: Instant
             }
         };
     } else {
-        lower = search.best_len;
+        // Unreachable on a complete matrix; fall back to the cheapest-exit bound.
+        lower = (0..n)
+            .map(|i| {
+                (0..n)
+                    .filter(|&j| j != i)
+                    .map(|j| m.cost(i, j))
+                    .min()
+                    .unwrap_or(0)
+            })
+            .fold(0i64, i64::saturating_add);
     }
     let tour = rotate_to_zero(search.best_tour.clone());
     let length = tour_length(m, &tour);

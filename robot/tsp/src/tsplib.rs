@@ -24,7 +24,7 @@ pub struct Instance {
 /// Why a file could not be read; `line` is 1-based.
 #[derive(Debug, thiserror::Error)]
 pub enum TsplibError {
-    #[error("cannot read {path}: {source}")]
+    #[error("cannot read {path}")]
     Io {
         path: PathBuf,
         source: std::io::Error,
