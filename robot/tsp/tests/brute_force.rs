@@ -62,7 +62,13 @@ fn store_like(rng: &mut ChaCha8Rng, n: usize) -> Matrix {
 fn with_twins(rng: &mut ChaCha8Rng, n: usize) -> Matrix {
     // Nodes 2k and 2k+1 share their rows and columns and are 0 apart.
     let base: Vec<i64> = (0..n * n).map(|_| rng.random_range(1..60)).collect();
-    let rep = |v: usize| if v > 0 && v.is_multiple_of(2) { v - 1 } else { v };
+    let rep = |v: usize| {
+        if v > 0 && v.is_multiple_of(2) {
+            v - 1
+        } else {
+            v
+        }
+    };
     let c = (0..n * n)
         .map(|x| {
             let (i, j) = (x / n, x % n);
