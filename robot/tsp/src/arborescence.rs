@@ -57,7 +57,7 @@ struct Entry {
 ///
 /// Super nodes: `0..n` are the original nodes, `n..` the contracted cycles in creation order
 /// (a cycle's id is larger than its members').
-#[derive(Default)]
+#[derive(Default, Clone)]
 pub struct Workspace {
     n: usize,
     /// `parent[v]`: tail of the arc into `v` of the last arborescence (`parent[root]` unused).
@@ -71,13 +71,26 @@ pub struct Workspace {
     tail: Vec<usize>,
     head: Vec<usize>,
     up: Vec<usize>,
-    /// Outermost super node currently holding each original node.
-    top: Vec<usize>,
+    /// Union–find over super nodes (path halving): the root of `x` is the outermost super
+    /// node currently holding it.
+    uf: Vec<usize>,
     state: Vec<u8>,
     path: Vec<usize>,
+    /// Scratch for merging lists: entry index per source super node, and the sources used.
+    slot: Vec<usize>,
+    pool_src: Vec<usize>,
     arc: Vec<(usize, usize)>,
     chain: Vec<(usize, f64)>,
     mark: Vec<usize>,
+}
+
+/// Root of `x` in the union–find `uf`, halving the path on the way.
+fn find(uf: &mut [usize], mut x: usize) -> usize {
+    while uf[x] != x {
+        uf[x] = uf[uf[x]];
+        x = uf[x];
+    }
+    x
 }
 
 const FRESH: u8 = 0;
@@ -100,17 +113,18 @@ impl Workspace {
         }
         self.y.clear();
         self.y.resize(n, 0.0);
-        self.top.clear();
-        self.top.extend(0..n);
+        self.uf.clear();
+        self.uf.extend(0..n);
         self.state.clear();
         self.state.resize(n, FRESH);
         self.state[root] = DONE;
         for first in 0..n {
-            if self.state[self.top[first]] != FRESH {
+            let top = find(&mut self.uf, first);
+            if self.state[top] != FRESH {
                 continue;
             }
             self.path.clear();
-            let mut cur = self.top[first];
+            let mut cur = top;
             loop {
                 self.state[cur] = ON_PATH;
                 self.path.push(cur);
@@ -121,7 +135,7 @@ impl Workspace {
                 self.y[cur] = cost;
                 self.tail[cur] = k;
                 self.head[cur] = h;
-                let next = self.top[g.tails[k] as usize];
+                let next = find(&mut self.uf, g.tails[k] as usize);
                 match self.state[next] {
                     DONE => break,
                     ON_PATH => cur = self.contract(next, g, pen),
@@ -144,14 +158,15 @@ impl Workspace {
     }
 
     /// Cheapest arc into super node `s` from outside it: (reduced cost, arc index, head).
-    fn cheapest_in(&self, s: usize, g: &Graph, pen: &[f64]) -> (f64, usize, usize) {
+    fn cheapest_in(&mut self, s: usize, g: &Graph, pen: &[f64]) -> (f64, usize, usize) {
         let mut best = f64::INFINITY;
         let (mut arg, mut head) = (NONE, NONE);
+        let uf = &mut self.uf;
         if s < self.n {
             for k in g.arcs_into(s) {
                 let u = g.tails[k] as usize;
                 let c = g.costs[k] + pen[u];
-                if c < best && self.top[u] != s {
+                if c < best && find(uf, u) != s {
                     best = c;
                     arg = k;
                 }
@@ -160,7 +175,7 @@ impl Workspace {
         } else {
             let (a, b) = self.lists[s - self.n];
             for e in &self.pool[a..b] {
-                if e.cost < best && self.top[g.tails[e.arc as usize] as usize] != s {
+                if e.cost < best && find(uf, g.tails[e.arc as usize] as usize) != s {
                     best = e.cost;
                     arg = e.arc as usize;
                     head = e.head as usize;
@@ -170,47 +185,75 @@ impl Workspace {
         (best, arg, head)
     }
 
+    /// Adds `e` from super node `src` to the list being built for `c`, or lowers the entry
+    /// already there from `src`.
+    fn keep(&mut self, c: usize, src: usize, e: Entry) {
+        if src == c {
+            return;
+        }
+        match self.slot[src] {
+            NONE => {
+                self.slot[src] = self.pool.len();
+                self.pool_src.push(src);
+                self.pool.push(e);
+            }
+            k => {
+                if e.cost < self.pool[k].cost {
+                    self.pool[k] = e;
+                }
+            }
+        }
+    }
+
     /// Merges the cycle `from → … → end of path` into a new super node and returns it.
     fn contract(&mut self, from: usize, g: &Graph, pen: &[f64]) -> usize {
         let n = self.n;
         let c = self.y.len();
         let pos = self.path.iter().rposition(|&s| s == from).unwrap_or(0);
         let members: Vec<usize> = self.path.drain(pos..).collect();
+        self.uf.push(c);
         for &w in &members {
             self.up[w] = c;
+            self.uf[w] = c;
         }
-        for t in self.top.iter_mut() {
-            if *t != NONE && self.up[*t] == c {
-                *t = c;
-            }
-        }
+        // Keep only the cheapest arc from each outside super node: lists stay at most as long
+        // as the number of super nodes instead of growing with every nesting level.
         let begin = self.pool.len();
+        self.slot.resize(c + 1, NONE);
         for &w in &members {
             let yw = self.y[w];
             if w < n {
                 for k in g.arcs_into(w) {
                     let u = g.tails[k] as usize;
-                    if self.top[u] != c {
-                        self.pool.push(Entry {
-                            arc: k as u32,
-                            head: w as u32,
-                            cost: g.costs[k] + pen[u] - yw,
-                        });
-                    }
+                    let e = Entry {
+                        arc: k as u32,
+                        head: w as u32,
+                        cost: g.costs[k] + pen[u] - yw,
+                    };
+                    let src = find(&mut self.uf, u);
+                    self.keep(c, src, e);
                 }
             } else {
                 let (a, b) = self.lists[w - n];
                 for k in a..b {
                     let e = self.pool[k];
-                    if self.top[g.tails[e.arc as usize] as usize] != c {
-                        self.pool.push(Entry {
+                    let src = find(&mut self.uf, g.tails[e.arc as usize] as usize);
+                    self.keep(
+                        c,
+                        src,
+                        Entry {
                             cost: e.cost - yw,
                             ..e
-                        });
-                    }
+                        },
+                    );
                 }
             }
         }
+        for k in begin..self.pool.len() {
+            let src = self.pool_src[k - begin];
+            self.slot[src] = NONE;
+        }
+        self.pool_src.clear();
         self.lists.push((begin, self.pool.len()));
         self.y.push(0.0);
         self.tail.push(NONE);

@@ -11,13 +11,31 @@ use crate::{tour_length, Matrix};
 
 const NONE: usize = usize::MAX;
 
+/// A branching decision: force one arc in, or forbid arcs out of one node.
+#[derive(Clone)]
+enum Step {
+    Include(usize, usize),
+    Forbid(usize, Vec<usize>),
+}
+
+/// An open subproblem's bound, multipliers and children.
+struct Expansion {
+    u: Vec<f64>,
+    bound: i64,
+    steps: Vec<Step>,
+    /// Undo mark of the reduced-cost fixing done while expanding.
+    mark: usize,
+}
+
 /// Subgradient effort per branch-and-bound node.
+#[derive(Clone)]
 pub struct Effort {
     pub iters: usize,
     pub lambda: f64,
 }
 
 /// State of one search.
+#[derive(Clone)]
 pub struct Search<'a> {
     m: &'a Matrix,
     pub hk: Bounder,
@@ -90,16 +108,18 @@ impl<'a> Search<'a> {
         removed
     }
 
-    /// Explores the subtree of the current constraints, starting the ascent from `u`.
-    pub fn explore(&mut self, u: &[f64], parent_bound: i64) {
+    /// Evaluates the current subproblem: `None` if it is closed (pruned, solved by a tour,
+    /// or out of time), else its bound, multipliers and the branching steps of its children.
+    /// Reduced-cost fixing stays in force until `undo(mark)`.
+    fn expand(&mut self, u: &[f64], parent_bound: i64) -> Option<Expansion> {
         if self.timed_out || Instant::now() >= self.deadline {
             self.timed_out = true;
             self.open_min = self.open_min.min(parent_bound);
-            return;
+            return None;
         }
         self.nodes += 1;
         if !self.hk.degrees_possible() {
-            return;
+            return None;
         }
         let asc = self.hk.ascent(
             u,
@@ -108,19 +128,17 @@ impl<'a> Search<'a> {
             self.effort.lambda,
             self.deadline,
         );
-        let Some(rel) = asc.best else { return };
+        let rel = asc.best?;
         let bound = ceil_bound(asc.value).max(parent_bound);
         if bound >= self.best_len {
-            return;
+            return None;
         }
         if rel.is_tour() {
             self.offer(rel.tour());
-            return;
+            return None;
         }
         // Re-evaluate at the best multipliers so the duals match them.
-        let Some(rel) = self.hk.evaluate(&asc.u) else {
-            return;
-        };
+        let rel = self.hk.evaluate(&asc.u)?;
         let mark = self.hk.mark();
         self.hk.reduced_costs(&rel, &asc.u, &mut self.rc);
         self.fix_by_reduced_costs(asc.value);
@@ -136,7 +154,7 @@ impl<'a> Search<'a> {
         }
         if i == NONE {
             self.hk.undo(mark);
-            return;
+            return None;
         }
         let mut heads: Vec<usize> = (0..n)
             .filter(|&j| rel.parent[j] == i && self.hk.allowed(i, j))
@@ -164,30 +182,148 @@ impl<'a> Search<'a> {
                 }
             }
         }
-        for &j in &reps {
+        let mut steps: Vec<Step> = reps.iter().map(|&j| Step::Include(i, j)).collect();
+        steps.push(Step::Forbid(i, banned));
+        Some(Expansion {
+            u: asc.u,
+            bound,
+            steps,
+            mark,
+        })
+    }
+
+    fn apply(&mut self, step: &Step) -> usize {
+        let n = self.hk.n();
+        let mark = self.hk.mark();
+        match step {
+            Step::Include(i, j) => {
+                self.include(*i, *j);
+                self.decision[i * n + j] = 1;
+            }
+            Step::Forbid(i, js) => {
+                for &j in js {
+                    self.hk.forbid(*i, j);
+                    self.decision[i * n + j] = -1;
+                }
+            }
+        }
+        mark
+    }
+
+    fn retract(&mut self, step: &Step, mark: usize) {
+        let n = self.hk.n();
+        match step {
+            Step::Include(i, j) => {
+                self.decision[i * n + j] = 0;
+                self.exclude_fixed(*i, *j);
+            }
+            Step::Forbid(i, js) => {
+                for &j in js {
+                    self.decision[i * n + j] = 0;
+                }
+            }
+        }
+        self.hk.undo(mark);
+    }
+
+    /// Explores the subtree of the current constraints, starting the ascent from `u`.
+    pub fn explore(&mut self, u: &[f64], parent_bound: i64) {
+        let Some(x) = self.expand(u, parent_bound) else {
+            return;
+        };
+        for step in &x.steps {
             if self.timed_out {
-                self.open_min = self.open_min.min(bound);
+                self.open_min = self.open_min.min(x.bound);
                 break;
             }
-            let m2 = self.hk.mark();
-            self.include(i, j);
-            self.decision[i * n + j] = 1;
-            self.explore(&asc.u, bound);
-            self.decision[i * n + j] = 0;
-            self.exclude_fixed(i, j);
-            self.hk.undo(m2);
+            let mark = self.apply(step);
+            self.explore(&x.u, x.bound);
+            self.retract(step, mark);
         }
-        let m2 = self.hk.mark();
-        for &j in &banned {
-            self.hk.forbid(i, j);
-            self.decision[i * n + j] = -1;
+        self.hk.undo(x.mark);
+    }
+
+    /// Like [`Search::explore`] on `threads` threads: the top of the tree is expanded here
+    /// until there are a few open subproblems per thread; thread `t` then explores subproblems
+    /// t, t + threads, … on its own copy, without sharing the incumbent, so every thread's
+    /// search — and the tour kept, the first of the shortest by thread order — does not depend
+    /// on timing.
+    pub fn explore_parallel(&mut self, u: &[f64], parent_bound: i64, threads: usize) {
+        // (steps from the root, multipliers, bound) of open subproblems.
+        let mut frontier: Vec<(Vec<Step>, Vec<f64>, i64)> =
+            vec![(Vec::new(), u.to_vec(), parent_bound)];
+        let mut expanded = 0;
+        while frontier.len() < 4 * threads && expanded < 64 && !frontier.is_empty() {
+            let (path, u, pb) = frontier.remove(0);
+            expanded += 1;
+            let marks: Vec<usize> = path.iter().map(|st| self.apply(st)).collect();
+            if let Some(x) = self.expand(&u, pb) {
+                for st in &x.steps {
+                    let mut p = path.clone();
+                    p.push(st.clone());
+                    frontier.push((p, x.u.clone(), x.bound));
+                }
+                self.hk.undo(x.mark);
+            }
+            for (st, mark) in path.iter().zip(marks).rev() {
+                self.retract(st, mark);
+            }
+            if self.timed_out {
+                break;
+            }
         }
-        self.explore(&asc.u, bound);
-        for &j in &banned {
-            self.decision[i * n + j] = 0;
+        if frontier.is_empty() || self.timed_out {
+            for (_, _, b) in &frontier {
+                self.open_min = self.open_min.min(*b);
+            }
+            return;
         }
-        self.hk.undo(m2);
-        self.hk.undo(mark);
+        let results: Vec<Search<'a>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    let mut worker = self.clone();
+                    let items: Vec<&(Vec<Step>, Vec<f64>, i64)> =
+                        frontier.iter().skip(t).step_by(threads).collect();
+                    std::thread::Builder::new()
+                        .stack_size(256 << 20)
+                        .spawn_scoped(scope, move || {
+                            for (path, u, b) in items {
+                                let marks: Vec<usize> =
+                                    path.iter().map(|st| worker.apply(st)).collect();
+                                worker.explore(u, *b);
+                                for (st, mark) in path.iter().zip(marks).rev() {
+                                    worker.retract(st, mark);
+                                }
+                            }
+                            worker
+                        })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .filter_map(|h| h.ok().and_then(|h| h.join().ok()))
+                .collect()
+        });
+        if results.len() < threads {
+            // A thread could not be started: fall back to searching here.
+            for (path, u, b) in &frontier {
+                let marks: Vec<usize> = path.iter().map(|st| self.apply(st)).collect();
+                self.explore(u, *b);
+                for (st, mark) in path.iter().zip(marks).rev() {
+                    self.retract(st, mark);
+                }
+            }
+            return;
+        }
+        for w in results {
+            self.nodes += w.nodes;
+            self.timed_out |= w.timed_out;
+            self.open_min = self.open_min.min(w.open_min);
+            if w.best_len < self.best_len {
+                self.best_len = w.best_len;
+                self.best_tour = w.best_tour;
+            }
+        }
     }
 
     fn offer(&mut self, tour: Vec<usize>) {

@@ -57,6 +57,7 @@ pub struct Ascent {
 }
 
 /// The relaxation on a working cost matrix that branch-and-bound edits in place.
+#[derive(Clone)]
 pub struct Bounder {
     n: usize,
     /// Head-major costs: `base[j * n + i]` is the cost of `i → j`; `INFINITY` = forbidden.

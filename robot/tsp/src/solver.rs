@@ -134,23 +134,33 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
     // Held–Karp bound in both orientations (relaxing out-degrees of the matrix or of its
     // transpose): the subgradient converges much better in one of them on some instances
     // (p43), and branch-and-bound continues in the better one.
+    // The two ascents are independent: run them side by side.
     let mt = transpose(m);
-    let fwd = root_bound(
-        m,
-        upper,
-        deadline,
-        |i, j| ap.reduced(m, i, j),
-        &ap.u,
-        ap.value,
-    );
-    let bwd = root_bound(
-        &mt,
-        upper,
-        deadline,
-        |i, j| ap.reduced(m, j, i),
-        &ap.v,
-        ap.value,
-    );
+    let run_fwd = || {
+        root_bound(
+            m,
+            upper,
+            deadline,
+            |i, j| ap.reduced(m, i, j),
+            &ap.u,
+            ap.value,
+        )
+    };
+    let run_bwd = || {
+        root_bound(
+            &mt,
+            upper,
+            deadline,
+            |i, j| ap.reduced(m, j, i),
+            &ap.v,
+            ap.value,
+        )
+    };
+    let (fwd, bwd) = std::thread::scope(|scope| {
+        let other = scope.spawn(run_bwd);
+        let fwd = run_fwd();
+        (fwd, other.join().unwrap_or_else(|_| run_bwd()))
+    });
     let ((hk, root), mm, flipped) = match (fwd, bwd) {
         // No tour better than the incumbent uses only the arcs left.
         (None, _) | (_, None) => return finish(tour, upper),
@@ -168,8 +178,13 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
         time_limit: rest / 2,
         seed: opts.seed,
     };
-    if let Some(b) = crate::twins::contracted_bound(m, &sub) {
+    if let Some((b, expanded)) = crate::twins::contracted_bound(m, &sub) {
         lower = lower.max(b);
+        let len = tour_length(m, &expanded);
+        if len < upper {
+            upper = len;
+            tour = rotate_to_zero(expanded);
+        }
         if lower >= upper {
             return finish(tour, lower);
         }
@@ -185,7 +200,12 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
             lambda: 2.0,
         },
     );
-    search.explore(&root.u, lower);
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get().min(2));
+    if threads > 1 {
+        search.explore_parallel(&root.u, lower, threads);
+    } else {
+        search.explore(&root.u, lower);
+    }
     let best = if flipped {
         reverse(&search.best_tour)
     } else {
@@ -222,7 +242,23 @@ fn root_bound(
         }
     }
     let u0: Vec<f64> = row_duals.iter().map(|&x| -(x as f64)).collect();
-    let root = hk.ascent(&u0, upper, 100 * n.max(20), 2.0, deadline);
+    // A short ascent, then its reduced costs thin the graph for the long one.
+    let first = hk.ascent(&u0, upper, 10 * n.max(20), 2.0, deadline);
+    let rel = hk.evaluate(&first.u)?;
+    let mut rc = Vec::new();
+    hk.reduced_costs(&rel, &first.u, &mut rc);
+    let limit = upper as f64 - 1.0 + crate::heldkarp::tolerance(upper as f64);
+    for &(i, j, r) in &rc {
+        if first.value + r > limit {
+            hk.forbid(i as usize, j as usize);
+        }
+    }
+    let root = hk.ascent(&first.u, upper, 100 * n.max(20), 1.0, deadline);
+    let root = if root.value >= first.value {
+        root
+    } else {
+        first
+    };
     root.best.as_ref()?;
     Some((hk, root))
 }
@@ -255,7 +291,7 @@ fn finish_sym(m: &Matrix, opts: &SolveOptions, start: Instant, deadline: Instant
         })
         .collect();
     let mut tour = greedy(m, 0);
-    crate::symmetric_ls::improve(m, &mut tour, &neighbours, &mut rng, 200 * n, deadline);
+    crate::symmetric_ls::improve(m, &mut tour, &neighbours, &mut rng, 50 * n, deadline);
     let mut search = crate::onetree::SymSearch::new(m, tour, deadline);
     let lower;
     if let Some((value, pi)) = search.root(100 * n.max(20)) {

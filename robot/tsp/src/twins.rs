@@ -54,8 +54,9 @@ fn metric_closure(m: &Matrix) -> Vec<i64> {
     d
 }
 
-/// A lower bound on the optimal tour of `m` from the contracted metric closure, or `None`
-/// when it does not apply (negative costs, or no group of zero-cost twins).
+/// A lower bound on the optimal tour of `m` from the contracted metric closure, with the
+/// contracted instance's tour expanded group by group (a tour of `m`, often optimal), or
+/// `None` when it does not apply (negative costs, or no group of zero-cost twins).
 ///
 /// Why it is valid: shortest-path costs c* ≤ c, so OPT(c*) ≤ OPT(c). Under c* (which obeys
 /// the triangle inequality) moving a block of a group G from between p and s to right after
@@ -63,7 +64,7 @@ fn metric_closure(m: &Matrix) -> Vec<i64> {
 /// or leaving any member costs the same and moving inside G costs 0; so some optimal c*-tour
 /// visits each group in one block, and OPT(c*) is the optimum of the instance with one node per
 /// group. Any lower bound of that smaller instance therefore bounds `m`.
-pub fn contracted_bound(m: &Matrix, opts: &SolveOptions) -> Option<i64> {
+pub fn contracted_bound(m: &Matrix, opts: &SolveOptions) -> Option<(i64, Vec<usize>)> {
     let n = m.n();
     if (0..n).any(|i| (0..n).any(|j| i != j && m.cost(i, j) < 0)) {
         return None;
@@ -80,7 +81,14 @@ pub fn contracted_bound(m: &Matrix, opts: &SolveOptions) -> Option<i64> {
         .map(|x| closure.cost(reps[x / k], reps[x % k]))
         .collect();
     let small = Matrix::new(k, costs).ok()?;
-    Some(solve(&small, opts).lower_bound)
+    let sol = solve(&small, opts);
+    let (class, reps) = (&class, &reps);
+    let tour = sol
+        .tour
+        .iter()
+        .flat_map(|&r| (0..n).filter(move |&v| class[v] == reps[r]))
+        .collect();
+    Some((sol.lower_bound, tour))
 }
 
 #[cfg(test)]
@@ -100,8 +108,9 @@ mod tests {
         let m = Matrix::new(4, costs.clone()).unwrap();
         assert_eq!(twin_classes(&m, true), vec![0, 1, 1, 3]);
         // Tours: 0-1-2-3-0 = 5+0+3+4 = 12, 0-1-3-2-0 = 5+3+1+4 = 13, 0-3-1-2-0 = 7+1+0+4 = 12.
-        let b = contracted_bound(&m, &SolveOptions::default()).unwrap();
+        let (b, tour) = contracted_bound(&m, &SolveOptions::default()).unwrap();
         assert_eq!(b, 12);
+        assert_eq!(crate::tour_length(&m, &tour), 12);
         // A cost between them disables the bound (a different column alone would not: the
         // closure through the zero arc between them restores it).
         let mut c2 = costs;
