@@ -96,6 +96,40 @@ fn instances() -> Vec<(String, String, i64)> {
     out
 }
 
+/// A store-like instance: `n` shelf sides in aisles of two (one scanned up, the other down,
+/// 2 m apart), aisles 30 m apart in rows 50 m apart; cost from the end of one side to the start
+/// of another is their Manhattan distance in decimetres, and 1% of arcs are forbidden (10^9).
+fn store_like(n: usize, seed: u64) -> tsp::Matrix {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let sides: Vec<((f64, f64), (f64, f64))> = (0..n)
+        .map(|k| {
+            let aisle = k / 2;
+            let x = (aisle % 10) as f64 * 30.0 + if k % 2 == 0 { 0.0 } else { 2.0 };
+            let y = (aisle / 10) as f64 * 50.0;
+            let len = rng.random_range(10.0..40.0);
+            if k % 2 == 0 {
+                ((x, y), (x, y + len))
+            } else {
+                ((x, y + len), (x, y))
+            }
+        })
+        .collect();
+    let mut c = vec![0i64; n * n];
+    for i in 0..n {
+        for j in 0..n {
+            let (a, b) = (sides[i].1, sides[j].0);
+            let d = ((a.0 - b.0).abs() + (a.1 - b.1).abs()) * 10.0;
+            c[i * n + j] = if rng.random_bool(0.01) {
+                1_000_000_000
+            } else {
+                d.round() as i64
+            };
+        }
+    }
+    tsp::Matrix::new(n, c).unwrap_or_else(|e| panic!("store-like matrix: {e}"))
+}
+
 fn main() {
     let limit: f64 = std::env::var("TSP_BENCH_LIMIT")
         .ok()
@@ -159,4 +193,32 @@ fn main() {
         );
     }
     println!("total: ours {total_ours:.2} s, LKH-3 {total_lkh:.2} s");
+
+    // Synthetic store-like instances (no known optimum; LKH-3 cannot take the 10^9 arcs).
+    println!();
+    println!(
+        "{:<12} {:>4} {:>7} {:>7} {:>7} {:>6} {:>9} {:>7}",
+        "store-like", "n", "length", "bound", "gap %", "proven", "ours [s]", "greedy"
+    );
+    let store_limit = limit.min(10.0);
+    for (n, seed) in [(40, 1), (100, 2), (200, 3)] {
+        let m = store_like(n, seed);
+        let sol = tsp::solve(
+            &m,
+            &tsp::SolveOptions {
+                time_limit: Duration::from_secs_f64(store_limit),
+                seed: 1,
+            },
+        );
+        let gap = 100.0 * (sol.length - sol.lower_bound) as f64 / sol.lower_bound.max(1) as f64;
+        println!(
+            "{:<12} {n:>4} {:>7} {:>7} {gap:>7.2} {:>6} {:>9.3} {:>7}",
+            format!("seed {seed}"),
+            sol.length,
+            sol.lower_bound,
+            if sol.proven_optimal { "yes" } else { "no" },
+            sol.seconds,
+            tsp::tour_length(&m, &tsp::greedy(&m, 0))
+        );
+    }
 }
