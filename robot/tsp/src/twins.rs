@@ -69,6 +69,11 @@ pub fn contracted_bound(m: &Matrix, opts: &SolveOptions) -> Option<(i64, Vec<usi
     if (0..n).any(|i| (0..n).any(|j| i != j && m.cost(i, j) < 0)) {
         return None;
     }
+    // Only worth the cubic closure when the matrix itself has zero-cost twins.
+    let own = twin_classes(m, true);
+    if n > 1000 || own.iter().enumerate().all(|(v, &c)| c == v) {
+        return None;
+    }
     let closure = Matrix::new(n, metric_closure(m)).ok()?;
     let class = twin_classes(&closure, true);
     // Node 0's group stays node 0 of the contracted instance (0 is its smallest member).

@@ -142,7 +142,7 @@ fn store_like_instances() {
 fn twin_instances() {
     let mut rng = ChaCha8Rng::seed_from_u64(12);
     for trial in 0..100 {
-        let n = 5 + trial % 5;
+        let n = 5 + trial % 8;
         check(&with_twins(&mut rng, n), &format!("twins #{trial} n={n}"));
     }
 }
@@ -219,4 +219,39 @@ fn solution_serializes_with_its_fields() {
     assert_eq!(v["lower_bound"], 3);
     assert_eq!(v["proven_optimal"], true);
     assert_eq!(v["tour"], serde_json::json!([0, 1, 2]));
+}
+
+#[test]
+fn negative_costs() {
+    let mut rng = ChaCha8Rng::seed_from_u64(15);
+    for trial in 0..100 {
+        let n = 4 + trial % 5;
+        let c: Vec<i64> = (0..n * n).map(|_| rng.random_range(-50..50)).collect();
+        check(
+            &Matrix::new(n, c).unwrap(),
+            &format!("negative #{trial} n={n}"),
+        );
+    }
+}
+
+#[test]
+fn zero_time_limit_still_gives_a_valid_answer() {
+    let mut rng = ChaCha8Rng::seed_from_u64(16);
+    for n in [5, 30, 80] {
+        let m = store_like(&mut rng, n);
+        let opts = SolveOptions {
+            time_limit: Duration::ZERO,
+            seed: 1,
+        };
+        let s = tsp::solve(&m, &opts);
+        let mut seen = s.tour.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..n).collect::<Vec<_>>());
+        assert_eq!(s.length, tsp::tour_length(&m, &s.tour));
+        assert!(s.lower_bound <= s.length);
+        assert_eq!(s.proven_optimal, s.lower_bound == s.length);
+        if n <= 9 {
+            assert!(s.lower_bound <= optimum(&m));
+        }
+    }
 }
