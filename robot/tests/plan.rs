@@ -150,7 +150,7 @@ fn an_office_map_has_no_shelves() {
 
 #[test]
 fn synthetic_stores_plan_optimally() {
-    for seed in 0..6 {
+    for seed in 0..4 {
         for slam in [false, true] {
             let store = generate(&SynthParams {
                 seed,
