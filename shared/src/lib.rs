@@ -12,4 +12,6 @@ pub mod geometry;
 pub mod map;
 #[cfg(feature = "std")]
 pub mod map_io;
+pub mod roboclaw;
+pub mod scip2;
 pub mod tour;
