@@ -2,5 +2,6 @@
 //! the `robot` binary runs.
 
 pub mod cmd;
+pub mod devices;
 pub mod plan;
 pub mod synth;
