@@ -1,1 +1,5 @@
-//! Hardware-in-the-loop simulation. Built out by the device-layer and control-loop issues.
+//! Hardware-in-the-loop simulation: fake devices on pseudo-terminals that the real `robot`
+//! binary talks to, and the world they sense.
+
+pub mod fakes;
+pub mod world;

@@ -1,0 +1,3 @@
+//! What the fake sensors see.
+
+pub mod scene;
