@@ -25,6 +25,8 @@ enum Command {
     Plan(robot::cmd::plan::Args),
     /// Solve a TSPLIB instance (ATSP or TSP) and report the tour length and its lower bound.
     Solve(robot::cmd::solve::Args),
+    /// Connect to a device (laser or motor controller), print its identity and a few readings.
+    Probe(robot::cmd::probe::Args),
 }
 
 #[derive(Subcommand)]
@@ -40,5 +42,6 @@ fn main() -> Result<()> {
         } => robot::cmd::synth::run(a),
         Command::Plan(a) => robot::cmd::plan::run(a),
         Command::Solve(a) => robot::cmd::solve::run(a),
+        Command::Probe(a) => robot::cmd::probe::run(a),
     }
 }

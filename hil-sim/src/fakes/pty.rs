@@ -74,8 +74,10 @@ impl Pty {
     pub fn read(&self, buf: &mut [u8], timeout: Duration) -> Result<usize, PtyError> {
         let ms = u16::try_from(timeout.as_millis()).unwrap_or(u16::MAX);
         let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLIN)];
-        if poll(&mut fds, ms).map_err(PtyError::Io)? == 0 {
-            return Ok(0);
+        match poll(&mut fds, ms) {
+            Ok(0) | Err(nix::Error::EINTR) => return Ok(0),
+            Ok(_) => {}
+            Err(e) => return Err(PtyError::Io(e)),
         }
         match nix::unistd::read(&self.master, buf) {
             Ok(n) => Ok(n),
@@ -99,7 +101,10 @@ impl Pty {
                     }
                     let ms = u16::try_from(left.as_millis().max(1)).unwrap_or(u16::MAX);
                     let mut fds = [PollFd::new(self.master.as_fd(), PollFlags::POLLOUT)];
-                    poll(&mut fds, ms).map_err(PtyError::Io)?;
+                    match poll(&mut fds, ms) {
+                        Ok(_) | Err(nix::Error::EINTR) => {}
+                        Err(e) => return Err(PtyError::Io(e)),
+                    }
                 }
                 Err(nix::Error::EINTR) => {}
                 Err(e) => return Err(PtyError::Io(e)),

@@ -50,7 +50,7 @@ pub trait Lidar {
 
 #[derive(Debug, thiserror::Error)]
 pub enum LidarError {
-    #[error("serial port: {0}")]
+    #[error(transparent)]
     Port(#[from] port::PortError),
     #[error("sensor answered with status {0}")]
     Status(#[from] shared::scip2::StatusError),
@@ -101,7 +101,7 @@ pub trait Battery {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MotorError {
-    #[error("serial port: {0}")]
+    #[error(transparent)]
     Port(#[from] port::PortError),
     #[error("no valid reply to command {command} after {attempts} attempts")]
     NoReply { command: u8, attempts: u32 },

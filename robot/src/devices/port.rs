@@ -7,10 +7,10 @@ use std::time::Duration;
 
 #[derive(Debug, thiserror::Error)]
 pub enum PortError {
-    #[error("cannot open {path}: {source}")]
+    #[error("cannot open {path}: {reason}")]
     Open {
         path: PathBuf,
-        source: serialport::Error,
+        reason: serialport::Error,
     },
     /// EIO/ENODEV/hang-up/EOF: the device went away (USB unplug, pty closed).
     #[error("device lost: {0}")]
@@ -35,9 +35,9 @@ impl SerialLink {
         let port = serialport::new(path.to_string_lossy(), baud)
             .timeout(Duration::from_millis(10))
             .open_native()
-            .map_err(|source| PortError::Open {
+            .map_err(|reason| PortError::Open {
                 path: path.to_owned(),
-                source,
+                reason,
             })?;
         Ok(Self { port })
     }
