@@ -38,8 +38,8 @@ struct DeviceArgs {
     /// Symlink to create for the device, e.g. /tmp/hil/lidar.
     #[arg(long)]
     link: PathBuf,
-    /// Fault to inject (repeatable): latency=MS, drop=P, corrupt=P, badsum=P,
-    /// stall=PERIOD_MS/LEN_MS, vanish=PERIOD_MS/LEN_MS.
+    /// Fault to inject (repeatable): latency=MS, drop=P, corrupt=P, badsum=P, echo=P (wrong
+    /// SCIP echo), stall=PERIOD_MS/LEN_MS, vanish=PERIOD_MS/LEN_MS.
     #[arg(long = "fault")]
     faults: Vec<Fault>,
     /// Seed for the sensor noise and the fault injector.

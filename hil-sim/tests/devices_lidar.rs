@@ -212,3 +212,43 @@ fn damaged_bytes_never_yield_wrong_scans() {
     }
     assert!(scans > 40, "only {scans} scans in 2 s");
 }
+
+#[test]
+fn wrong_echoes_are_dropped_and_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    // Every reply can come back with a wrong echo, connect replies included: a connect that
+    // loses one is retried.
+    let faults = Faults {
+        wrong_echo_rate: 0.05,
+        ..Faults::default()
+    };
+    let (fake, _handle) = start(dir.path(), faults, None);
+    let mut lidar = Utm30lx::new(LidarConfig::new(dir.path().join("lidar")));
+    let t0 = Instant::now();
+    let mut scans = 0;
+    let mut last_stamp: Option<u32> = None;
+    let mut skipped = 0;
+    while scans < 80 && t0.elapsed() < Duration::from_secs(8) {
+        if let Ok(scan) = lidar.next_scan() {
+            for (angle, want) in [(0.0, 5.0), (FRAC_PI_2, 3.0), (-FRAC_PI_2, 2.0)] {
+                assert!((range_at(&scan, angle) - want).abs() < 0.06);
+            }
+            // A dropped scan shows as a 50 ms step in the sensor's stamps.
+            if let Some(prev) = last_stamp {
+                let d = scan.sensor_ms.wrapping_sub(prev) & 0xFF_FFFF;
+                if d > 30 && d < 100 {
+                    skipped += 1;
+                }
+            }
+            last_stamp = Some(scan.sensor_ms);
+            scans += 1;
+        }
+    }
+    assert_eq!(scans, 80);
+    let h = lidar.health();
+    assert!(h.wire.stray_replies > 0, "{h:?}");
+    // Intact bytes: nothing was dropped for a bad sum or shape.
+    assert_eq!(h.wire.bad_replies, 0, "{h:?}");
+    assert!(skipped > 0, "no scan was dropped");
+    assert!(fake.lock().unwrap().scans_sent > 80);
+}

@@ -1,6 +1,6 @@
 //! Fault injection for the fakes, selectable per device: what a real link and device do wrong
-//! and a pseudo-terminal does not (latency, lost and damaged bytes, bad sums/CRCs, stalls,
-//! unplugging).
+//! and a pseudo-terminal does not (latency, lost and damaged bytes, bad sums/CRCs, wrong
+//! echoes, stalls, unplugging).
 
 use rand::Rng;
 use std::str::FromStr;
@@ -34,6 +34,9 @@ pub struct Faults {
     pub corrupt_rate: f64,
     /// Probability that a reply or scan is sent with a wrong sum (SCIP) or CRC (RoboClaw).
     pub bad_checksum_rate: f64,
+    /// Probability that a SCIP reply or scan comes back with a wrong echo line (doc: "the fake
+    /// should inject ... wrong echoes"); packet serial has no echo, so the RoboClaw ignores it.
+    pub wrong_echo_rate: f64,
     /// The device goes silent: no reading, no answers, no streamed scans.
     pub stall: Option<Window>,
     /// The device disappears (pty closed, link removed) and comes back as a new pty.
@@ -60,10 +63,15 @@ impl Faults {
     pub fn bad_checksum(&self, rng: &mut impl Rng) -> bool {
         self.bad_checksum_rate > 0.0 && rng.random_bool(self.bad_checksum_rate.min(1.0))
     }
+
+    /// Whether this reply should carry a wrong echo.
+    pub fn wrong_echo(&self, rng: &mut impl Rng) -> bool {
+        self.wrong_echo_rate > 0.0 && rng.random_bool(self.wrong_echo_rate.min(1.0))
+    }
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
-#[error("bad fault {0:?}: expected latency=MS, drop=P, corrupt=P, badsum=P, stall=PERIOD_MS/LEN_MS or vanish=PERIOD_MS/LEN_MS")]
+#[error("bad fault {0:?}: expected latency=MS, drop=P, corrupt=P, badsum=P, echo=P, stall=PERIOD_MS/LEN_MS or vanish=PERIOD_MS/LEN_MS")]
 pub struct FaultParseError(String);
 
 /// One `--fault` option, e.g. `drop=0.001` or `vanish=3000/500`.
@@ -73,6 +81,7 @@ pub enum Fault {
     Drop(f64),
     Corrupt(f64),
     BadChecksum(f64),
+    WrongEcho(f64),
     Stall(Window),
     Vanish(Window),
 }
@@ -105,6 +114,7 @@ impl FromStr for Fault {
             "drop" => Self::Drop(prob()?),
             "corrupt" => Self::Corrupt(prob()?),
             "badsum" | "badcrc" => Self::BadChecksum(prob()?),
+            "echo" => Self::WrongEcho(prob()?),
             "stall" => Self::Stall(window()?),
             "vanish" => Self::Vanish(window()?),
             _ => return Err(err()),
@@ -121,6 +131,7 @@ impl FromIterator<Fault> for Faults {
                 Fault::Drop(p) => f.drop_rate = p,
                 Fault::Corrupt(p) => f.corrupt_rate = p,
                 Fault::BadChecksum(p) => f.bad_checksum_rate = p,
+                Fault::WrongEcho(p) => f.wrong_echo_rate = p,
                 Fault::Stall(w) => f.stall = Some(w),
                 Fault::Vanish(w) => f.vanish = Some(w),
             }
@@ -136,12 +147,13 @@ mod tests {
 
     #[test]
     fn parses_fault_options() {
-        let faults: Faults = ["latency=5", "drop=0.01", "vanish=3000/500"]
+        let faults: Faults = ["latency=5", "drop=0.01", "echo=0.2", "vanish=3000/500"]
             .iter()
             .map(|s| s.parse::<Fault>().unwrap())
             .collect();
         assert_eq!(faults.latency, Duration::from_millis(5));
         assert_eq!(faults.drop_rate, 0.01);
+        assert_eq!(faults.wrong_echo_rate, 0.2);
         assert_eq!(
             faults.vanish,
             Some(Window {
@@ -150,6 +162,7 @@ mod tests {
             })
         );
         assert!("drop=2".parse::<Fault>().is_err());
+        assert!("echo=-0.1".parse::<Fault>().is_err());
         assert!("stall=100/200".parse::<Fault>().is_err());
         assert!("noise=1".parse::<Fault>().is_err());
     }

@@ -36,6 +36,11 @@ impl Injector {
         self.faults.bad_checksum(&mut self.rng)
     }
 
+    /// Whether the reply being built should carry a wrong echo line.
+    pub fn wrong_echo(&mut self) -> bool {
+        self.faults.wrong_echo(&mut self.rng)
+    }
+
     pub fn rng(&mut self) -> &mut impl Rng {
         &mut self.rng
     }

@@ -304,11 +304,11 @@ impl Utm30lx {
         });
     }
 
-    /// The timestamp line and data blocks of one scan taken now.
+    /// The timestamp line and data blocks of one scan, stamped with the instant it was taken.
     fn push_scan(
         &mut self,
         req: &ScanRequest,
-        now: Instant,
+        taken: Instant,
         inj: &mut Injector,
         out: &mut Vec<u8>,
     ) {
@@ -336,7 +336,7 @@ impl Utm30lx {
         }
         let start = out.len();
         // Values were clamped to their encodings above, so this cannot fail.
-        let _ = push_scan_data(self.timer_ms(now), &ranges, Some(&intensities), enc, out);
+        let _ = push_scan_data(self.timer_ms(taken), &ranges, Some(&intensities), enc, out);
         if inj.bad_checksum() {
             // Damage the sum of the first data block (the line after the timestamp).
             if let Some(p) = out[start + 6..].iter().position(|&b| b == LF) {
@@ -383,14 +383,24 @@ impl Utm30lx {
             if s.rotations % (u32::from(s.request.interval) + 1) != 0 {
                 continue;
             }
+            // Stamped with the rotation's own time, not the moment this thread got to it: a
+            // real 2400 rpm sensor's stamps are 25 ms apart, where the fake's had host
+            // scheduling jitter (hokuyolx's iter_dist showed a 30 ms step on a loaded machine).
+            let taken = s.next_rotation - SCAN_PERIOD;
             let left = s.remaining.map(|n| n.saturating_sub(1));
+            let echo_start = out.len();
             out.extend_from_slice(s.echo_head.as_bytes());
             out.extend_from_slice(format!("{:02}", left.unwrap_or(0)).as_bytes());
             out.extend_from_slice(s.echo_tail.as_bytes());
             out.push(LF);
+            if inj.wrong_echo() {
+                // The remaining-scans field is left alone: it changes legitimately.
+                let head = echo_start..echo_start + s.echo_head.len();
+                corrupt_echo(&mut out[head], inj.rng());
+            }
             Status::SCAN_DATA.push_line(out);
             let req = s.request.clone();
-            self.push_scan(&req, now, inj, out);
+            self.push_scan(&req, taken, inj, out);
             out.push(LF);
             self.scans_sent += 1;
             s.remaining = left;
@@ -403,6 +413,21 @@ impl Utm30lx {
             self.stream = Some(s);
         }
     }
+}
+
+/// Replaces one character of an echo with a different, plausible one (a digit or capital), so
+/// the reply looks well formed but answers something that was not asked.
+fn corrupt_echo(echo: &mut [u8], rng: &mut impl Rng) {
+    const CHARS: &[u8] = b"0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ";
+    if echo.is_empty() {
+        return;
+    }
+    let at = rng.random_range(0..echo.len());
+    let mut k = rng.random_range(0..CHARS.len());
+    if CHARS[k] == echo[at] {
+        k = (k + 1) % CHARS.len();
+    }
+    echo[at] = CHARS[k];
 }
 
 /// A standard normal sample (Box–Muller).
@@ -419,7 +444,12 @@ impl FakeDevice for Utm30lx {
                 let line = std::mem::take(&mut self.input);
                 // Empty lines (a bare LF, or the LF of CR LF) are ignored.
                 if !line.is_empty() && line.iter().all(u8::is_ascii) {
+                    let start = out.len();
                     self.command(&line, now, inj, out);
+                    if inj.wrong_echo() {
+                        let echo = start..start + line.len();
+                        corrupt_echo(&mut out[echo], inj.rng());
+                    }
                 }
             } else if self.input.len() < LINE_LIMIT {
                 self.input.push(b);
@@ -579,6 +609,69 @@ mod tests {
         out.clear();
         d.tick(now + SCAN_PERIOD * 8, &mut inj, &mut out);
         assert!(out.is_empty());
+    }
+
+    #[test]
+    fn stream_stamps_follow_the_rotation_not_the_host() {
+        let (mut d, mut inj, now) = fake();
+        ask(&mut d, &mut inj, "MD0000108001000\n", now);
+        let mut out = Vec::new();
+        // The fake's thread gets to the first rotation 9 ms late and to the second 1 ms late.
+        d.tick(
+            now + SCAN_PERIOD + Duration::from_millis(9),
+            &mut inj,
+            &mut out,
+        );
+        d.tick(
+            now + SCAN_PERIOD * 2 + Duration::from_millis(1),
+            &mut inj,
+            &mut out,
+        );
+        let mut stamps = Vec::new();
+        let mut rest = &out[..];
+        while let Some((lines, used)) = split_reply(rest) {
+            let scan = parse_scan_data(&lines[2..], ScanEncoding::Distance).unwrap();
+            stamps.push(scan.timestamp);
+            rest = &rest[used..];
+        }
+        assert_eq!(stamps, [0x4991D0 + 25, 0x4991D0 + 50]);
+    }
+
+    #[test]
+    fn wrong_echoes_injected_into_replies_and_scans() {
+        let (mut d, _, now) = fake();
+        let mut inj = Injector::new(
+            Faults {
+                wrong_echo_rate: 1.0,
+                ..Faults::default()
+            },
+            4,
+        );
+        let vv = ask(&mut d, &mut inj, "VV\n", now);
+        let (lines, _) = split_reply(&vv).unwrap();
+        let differing = |echo: &[u8], sent: &[u8]| {
+            assert_eq!(echo.len(), sent.len());
+            echo.iter().zip(sent).filter(|(a, b)| a != b).count()
+        };
+        assert_eq!(differing(lines[0], b"VV"), 1);
+        // The rest of the reply is intact.
+        assert_eq!(lines.len(), 7);
+        assert!(parse_info(&Reply::parse(&lines).unwrap().data).is_ok());
+        ask(&mut d, &mut inj, "MD0000108001000\n", now);
+        let mut out = Vec::new();
+        for k in 1..=5 {
+            d.tick(now + SCAN_PERIOD * k, &mut inj, &mut out);
+        }
+        let mut rest = &out[..];
+        let mut scans = 0;
+        while let Some((lines, used)) = split_reply(rest) {
+            assert_eq!(differing(&lines[0][..13], b"MD00001080010"), 1);
+            assert_eq!(&lines[0][13..], b"00");
+            assert!(parse_scan_data(&lines[2..], ScanEncoding::Distance).is_ok());
+            rest = &rest[used..];
+            scans += 1;
+        }
+        assert_eq!(scans, 5);
     }
 
     #[test]
