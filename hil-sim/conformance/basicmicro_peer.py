@@ -71,14 +71,16 @@ def main():
     out["speeds_duty"] = speeds(dev)
 
     # The serial timeout: silence longer than it stops both motors.
-    out["set_timeout"] = dev.SetTimeout(ADDRESS, 0.5)
+    out["set_timeout"] = dev.SetTimeout(ADDRESS, 1.0)
     dev.SpeedM1M2(ADDRESS, 1500, 1500)
     # Down from the duty speed at the default deceleration, within the timeout.
     time.sleep(0.25)
     out["speeds_before_silence"] = speeds(dev)
-    time.sleep(1.0)
+    time.sleep(1.6)
     out["speeds_after_silence"] = speeds(dev)
     dev.SpeedM1M2(ADDRESS, 0, 0)
+    # Off again, so the controller does not time out once more after this script.
+    dev.SetTimeout(ADDRESS, 0)
     dev.close()
     json.dump(out, sys.stdout)
 

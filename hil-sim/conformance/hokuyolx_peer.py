@@ -10,7 +10,7 @@ import sys
 import time
 
 from hokuyolx import HokuyoLX
-from hokuyolx.exceptions import HokuyoException, HokuyoStatusException
+from hokuyolx.exceptions import HokuyoChecksumMismatch, HokuyoException, HokuyoStatusException
 
 
 def connect(port):
@@ -19,7 +19,7 @@ def connect(port):
     while True:
         try:
             return HokuyoLX(addr=("127.0.0.1", port), tsync=False,
-                            convert_time=False, timeout=3)
+                            convert_time=False, timeout=1)
         except ConnectionRefusedError:
             # The bridge is not listening yet.
             if time.monotonic() > deadline:
@@ -40,19 +40,54 @@ def ints(values):
     return [int(v) for v in values]
 
 
-def stream(generator, count):
-    """The first `count` scans of an iter_* generator."""
-    scans = []
-    for scan, stamp, pending in generator:
-        if scan.ndim == 2:
-            rec = {"ranges": ints(scan[:, 0]), "intensities": ints(scan[:, 1])}
-        else:
-            rec = {"ranges": ints(scan)}
-        rec.update(timestamp=int(stamp), pending=int(pending))
-        scans.append(rec)
-        if len(scans) == count:
-            break
-    return scans
+def standby(laser):
+    """QT, sent again when its reply went missing: hokuyolx frames a reply by reading 512-byte
+    chunks until one ends in LF LF, so a scan still in flight and the QT reply arriving in one
+    chunk read as a single reply with the scan's header, and the QT reply is thrown away."""
+    for attempt in range(3):
+        try:
+            laser.standby()
+            return attempt
+        except HokuyoException as e:
+            if attempt == 2 or str(e) != "Connection timeout":
+                raise
+    return 0
+
+
+def merged(error):
+    """Whether hokuyolx 0.9.0 raised for two replies it read as one: their separating empty
+    line then fails the sum check as an empty data block. A bad sum on real data does not."""
+    return isinstance(error, HokuyoChecksumMismatch) and str(error).startswith(
+        "For message  sum mismatch")
+
+
+def stream(laser, start, count, restarts, endless=False):
+    """The first `count` scans of the stream `start()` opens (an iter_* generator), stopped with
+    QT when `endless`. The same framing garbles two scans that reach hokuyolx in one chunk, as
+    they do when a loaded host reads late (a real sensor's scans would too); such a stream is
+    stopped and started again, and counted in `restarts`. Any other error is fatal."""
+    attempts = 6
+    for attempt in range(attempts):
+        scans = []
+        try:
+            for scan, stamp, pending in start():
+                if scan.ndim == 2:
+                    rec = {"ranges": ints(scan[:, 0]), "intensities": ints(scan[:, 1])}
+                else:
+                    rec = {"ranges": ints(scan)}
+                rec.update(timestamp=int(stamp), pending=int(pending))
+                scans.append(rec)
+                if len(scans) == count:
+                    break
+            if endless:
+                restarts["qt"] += standby(laser)
+            return scans
+        except HokuyoException as e:
+            if attempt == attempts - 1 or not merged(e):
+                raise
+            restarts["stream"] += 1
+            restarts["qt"] += standby(laser)
+    return []
 
 
 def main():
@@ -80,22 +115,12 @@ def main():
     stamp, pairs = laser.get_filtered_dist()
     out["gd_filtered"] = [[float(a), int(d)] for a, d in pairs]
 
-    out["md_counted"] = stream(laser.iter_dist(scans=5), 5)
-    out["md_skipping"] = stream(laser.iter_dist(scans=3, skips=1), 3)
-    out["me_counted"] = stream(laser.iter_intens(scans=2), 2)
-    out["md_endless"] = stream(laser.iter_dist(), 10)
-    # hokuyolx reads replies in 512-byte chunks until one ends in LF LF, so a scan and the QT
-    # reply arriving in one chunk hide the QT reply; a second QT gets a reply of its own.
-    retries = 0
-    while True:
-        try:
-            laser.standby()
-            break
-        except HokuyoException:
-            retries += 1
-            if retries > 2:
-                raise
-    out["standby_retries"] = retries
+    restarts = {"stream": 0, "qt": 0}
+    out["md_counted"] = stream(laser, lambda: laser.iter_dist(scans=5), 5, restarts)
+    out["md_skipping"] = stream(laser, lambda: laser.iter_dist(scans=3, skips=1), 3, restarts)
+    out["me_counted"] = stream(laser, lambda: laser.iter_intens(scans=2), 2, restarts)
+    out["md_endless"] = stream(laser, laser.iter_dist, 10, restarts, endless=True)
+    out["restarts"] = restarts
 
     # UST-only commands: a UTM-30LX does not know them, which is why tsync=False.
     out["laser_state_status"] = status_of(laser.laser_state)
@@ -104,9 +129,10 @@ def main():
     code, _ = laser.tsync_enter()
     sensor, host = [], []
     for _ in range(5):
-        before = time.monotonic()
+        before = time.monotonic() * 1000.0
         sensor.append(int(laser.tsync_get()))
-        host.append((before + time.monotonic()) * 500.0)
+        # The sensor read its clock between these two host times (ms).
+        host.append([before, time.monotonic() * 1000.0])
         time.sleep(0.02)
     out["tsync"] = {"enter": code, "sensor_ms": sensor, "host_ms": host,
                     "exit": laser.tsync_exit()[0], "exit_again": laser.tsync_exit()[0]}

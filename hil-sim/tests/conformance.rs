@@ -55,6 +55,9 @@ fn peer_python() -> Option<PathBuf> {
     Some(python)
 }
 
+/// Held while a peer runs: one Python peer at a time, so each gets the CPU a 40 Hz stream needs.
+static ONE_PEER: Mutex<()> = Mutex::new(());
+
 /// A child process killed (by its own PID) when the test is done with it.
 struct Reaped(Child);
 
@@ -66,6 +69,7 @@ impl Drop for Reaped {
 }
 
 /// socat bridging one loopback TCP connection to the pty at `link`, as hokuyolx only speaks TCP.
+/// `rawer` (cfmakeraw) rather than the older `raw`, which socat 1.8 deprecates.
 fn tcp_bridge(link: &Path) -> (u16, Reaped) {
     // A port free now; socat binds it a moment later.
     let port = std::net::TcpListener::bind("127.0.0.1:0")
@@ -74,7 +78,7 @@ fn tcp_bridge(link: &Path) -> (u16, Reaped) {
         .port();
     let child = Command::new("socat")
         .arg(format!("TCP-LISTEN:{port},bind=127.0.0.1,reuseaddr"))
-        .arg(format!("FILE:{},raw,echo=0", link.display()))
+        .arg(format!("FILE:{},rawer,echo=0", link.display()))
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .spawn()
@@ -84,6 +88,9 @@ fn tcp_bridge(link: &Path) -> (u16, Reaped) {
 
 /// Runs a peer script to completion within `limit` and returns the JSON it printed.
 fn run_peer(python: &Path, script: &str, arg: &str, limit: Duration) -> Value {
+    let _turn = ONE_PEER
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let script = workspace().join("hil-sim/conformance").join(script);
     let child = Command::new(python)
         .arg(&script)
@@ -292,12 +299,18 @@ fn hokuyolx_reads_the_fake_utm30lx() {
     let sigma = (errors.iter().map(|e| (e - mean).powi(2)).sum::<f64>() / n).sqrt();
     assert!(mean.abs() < 0.002, "bias {mean}");
     assert!((0.007..0.013).contains(&sigma), "σ {sigma}");
+    // hokuyolx's framing garbles two scans that reach it together (a loaded host) and loses a
+    // QT reply that arrives with a scan; the peer restarts such a stream (and only then).
+    let restarts = &out["restarts"];
+    let (streams, qts) = (
+        restarts["stream"].as_u64().unwrap(),
+        restarts["qt"].as_u64().unwrap(),
+    );
     eprintln!(
-        "hokuyolx: {} ranges, bias {:.2} mm, σ {:.2} mm, QT retries {}",
+        "hokuyolx: {} ranges, bias {:.2} mm, σ {:.2} mm, stream restarts {streams}, QT resends {qts}",
         errors.len(),
         mean * 1000.0,
         sigma * 1000.0,
-        out["standby_retries"]
     );
 
     // %ST is UST-only: a UTM-30LX answers 0E, and hokuyolx's default time sync needs it.
@@ -309,16 +322,14 @@ fn hokuyolx_reads_the_fake_utm30lx() {
     assert_eq!(tsync["exit"], "00");
     assert_eq!(tsync["exit_again"], "03");
     let sensor = ints(&tsync["sensor_ms"]);
-    let host: Vec<f64> = tsync["host_ms"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    let (ds, dh) = ((sensor[4] - sensor[0]) as f64, host[4] - host[0]);
+    // Each TM1 was answered between two host times: the sensor's elapsed time between the
+    // first and the last answer lies within the host's bounds on it.
+    let host = |k: usize, edge: usize| tsync["host_ms"][k][edge].as_f64().unwrap();
+    let ds = (sensor[4] - sensor[0]) as f64;
+    let (shortest, longest) = (host(4, 0) - host(0, 1), host(4, 1) - host(0, 0));
     assert!(
-        ds > 60.0 && (ds - dh).abs() < 10.0,
-        "sensor {ds} ms, host {dh} ms"
+        ds > 60.0 && ds >= shortest - 1.0 && ds <= longest + 1.0,
+        "sensor {ds} ms, host {shortest:.1}..{longest:.1} ms"
     );
     assert_eq!(out["tagged_qt_status"], "00", "echo with a ;string");
     // RS zeroes the timer.
@@ -429,7 +440,8 @@ fn basicmicro_drives_the_fake_roboclaw() {
             let t_hi = read[1].as_f64().unwrap() - sent;
             let v = signed(&read[3]) as f64;
             let (a, b) = if m == 0 {
-                (2000.0 - 2000.0 * t_hi, 2000.0 - 2000.0 * t_lo)
+                let v = |t: f64| (2000.0 - 2000.0 * t).max(-1000.0);
+                (v(t_hi), v(t_lo))
             } else {
                 ((2000.0 * t_lo).min(1000.0), (2000.0 * t_hi).min(1000.0))
             };
@@ -448,13 +460,14 @@ fn basicmicro_drives_the_fake_roboclaw() {
     assert!((signed(&s[0][1]) as f64 - full * 16384.0 / 32767.0).abs() < 2.0);
     assert!((signed(&s[1][1]) as f64 + full * 8192.0 / 32767.0).abs() < 2.0);
 
-    // SetTimeout(0.5 s): moving while talked to, stopped after 1 s of silence.
+    // SetTimeout(1 s): still moving after 0.25 s of silence, stopped after 1.6 s of it. The
+    // script then sets 0 (off), so the fake cannot time out again before it is looked at.
     assert_eq!(out["set_timeout"], true);
-    assert_eq!(signed(&out["speeds_before_silence"][0][1]), 1500);
-    assert_eq!(signed(&out["speeds_after_silence"][0][1]), 0);
-    assert_eq!(signed(&out["speeds_after_silence"][1][1]), 0);
+    let (before, after) = (&out["speeds_before_silence"], &out["speeds_after_silence"]);
+    assert_eq!((signed(&before[0][1]), signed(&before[1][1])), (1500, 1500));
+    assert_eq!((signed(&after[0][1]), signed(&after[1][1])), (0, 0));
     let f = fake.lock().unwrap();
-    assert_eq!(f.serial_timeout(), Duration::from_millis(500));
+    assert_eq!(f.serial_timeout(), Duration::ZERO);
     assert_eq!(f.timeouts, 1);
     assert_eq!(f.bad_crc, 0, "every basicmicro packet had a good CRC");
     assert_eq!(f.speeds(), [0.0, 0.0]);

@@ -49,6 +49,8 @@ struct Stream {
     remaining: Option<u8>,
     rotations: u32,
     next_rotation: Instant,
+    /// When the last scan went out, to keep scans apart when the fake catches up.
+    last_sent: Option<Instant>,
 }
 
 /// The fake sensor's state.
@@ -301,6 +303,7 @@ impl Utm30lx {
             request,
             rotations: 0,
             next_rotation: now + SCAN_PERIOD,
+            last_sent: None,
         });
     }
 
@@ -378,6 +381,12 @@ impl Utm30lx {
         }
         let mut keep = true;
         while keep && now >= s.next_rotation {
+            // A real sensor's scans leave it 25 ms apart. A fake thread that fell behind sends
+            // the scans it owes at most every half period rather than in one burst: hokuyolx
+            // garbles two scans that reach it in one read (seen on a loaded machine).
+            if s.last_sent.is_some_and(|t| now < t + SCAN_PERIOD / 2) {
+                break;
+            }
             s.next_rotation += SCAN_PERIOD;
             s.rotations += 1;
             if s.rotations % (u32::from(s.request.interval) + 1) != 0 {
@@ -403,6 +412,7 @@ impl Utm30lx {
             self.push_scan(&req, taken, inj, out);
             out.push(LF);
             self.scans_sent += 1;
+            s.last_sent = Some(now);
             s.remaining = left;
             if left == Some(0) {
                 keep = false;
@@ -615,26 +625,25 @@ mod tests {
     fn stream_stamps_follow_the_rotation_not_the_host() {
         let (mut d, mut inj, now) = fake();
         ask(&mut d, &mut inj, "MD0000108001000\n", now);
-        let mut out = Vec::new();
-        // The fake's thread gets to the first rotation 9 ms late and to the second 1 ms late.
-        d.tick(
-            now + SCAN_PERIOD + Duration::from_millis(9),
-            &mut inj,
-            &mut out,
-        );
-        d.tick(
-            now + SCAN_PERIOD * 2 + Duration::from_millis(1),
-            &mut inj,
-            &mut out,
-        );
-        let mut stamps = Vec::new();
-        let mut rest = &out[..];
-        while let Some((lines, used)) = split_reply(rest) {
-            let scan = parse_scan_data(&lines[2..], ScanEncoding::Distance).unwrap();
-            stamps.push(scan.timestamp);
-            rest = &rest[used..];
+        // The fake's thread gets to the first rotation 9 ms late and to the second 1 ms late;
+        // then it misses two rotations and gets going again 2 ms after the fifth.
+        let ms = Duration::from_millis;
+        let mut sent = Vec::new();
+        for at in [25 + 9, 50 + 1, 125 + 2, 125 + 4, 125 + 15, 125 + 29] {
+            let mut out = Vec::new();
+            d.tick(now + ms(at), &mut inj, &mut out);
+            let mut rest = &out[..];
+            let mut stamps = Vec::new();
+            while let Some((lines, used)) = split_reply(rest) {
+                let scan = parse_scan_data(&lines[2..], ScanEncoding::Distance).unwrap();
+                stamps.push(scan.timestamp - 0x4991D0);
+                rest = &rest[used..];
+            }
+            sent.push(stamps);
         }
-        assert_eq!(stamps, [0x4991D0 + 25, 0x4991D0 + 50]);
+        // Stamped with the rotation times; the owed scans follow half a period apart.
+        let want: [&[u32]; 6] = [&[25], &[50], &[75], &[], &[100], &[125]];
+        assert_eq!(sent, want);
     }
 
     #[test]
