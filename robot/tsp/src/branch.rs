@@ -258,8 +258,8 @@ impl<'a> Search<'a> {
         self.hk.undo(x.mark);
     }
 
-    /// Like [`Search::explore`] on `threads` threads: the top of the tree is expanded here
-    /// until there are a few open subproblems per thread; thread `t` then explores subproblems
+    /// Like [`Search::explore`] on `threads` threads: the top of the tree is expanded here,
+    /// best bound first, for a fixed number of subproblems; thread `t` then explores subproblems
     /// t, t + threads, … on its own copy, without sharing the incumbent, so every thread's
     /// search — and the tour kept, the first of the shortest by thread order — does not depend
     /// on timing.
@@ -268,8 +268,17 @@ impl<'a> Search<'a> {
         let mut frontier: Vec<(Vec<Step>, Vec<f64>, i64)> =
             vec![(Vec::new(), u.to_vec(), parent_bound)];
         let mut expanded = 0;
-        while frontier.len() < 4 * threads && expanded < 64 && !frontier.is_empty() {
-            let (path, u, pb) = frontier.remove(0);
+        while expanded < 64 && !frontier.is_empty() {
+            // Lowest bound first (the earliest of equals): the open subproblems handed to the
+            // threads then have higher bounds, which is the bound reported when the deadline
+            // cuts the search (real store contour: 79290 instead of 76973 after 10 s).
+            let mut k = 0;
+            for (idx, item) in frontier.iter().enumerate() {
+                if item.2 < frontier[k].2 {
+                    k = idx;
+                }
+            }
+            let (path, u, pb) = frontier.remove(k);
             expanded += 1;
             let marks: Vec<usize> = path.iter().map(|st| self.apply(st)).collect();
             if let Some(x) = self.expand(&u, pb) {
