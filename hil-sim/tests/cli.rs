@@ -31,6 +31,7 @@ fn standalone_fake_links_and_cleans_up_on_sigterm() {
             port: link.clone(),
             scans: 3,
             intensities: true,
+            soak: None,
         },
     });
     assert!(probe.is_ok(), "{probe:?}");
@@ -64,11 +65,13 @@ fn probes_fail_clearly_on_the_wrong_device() {
         wheel_radius_m: 0.1,
         wheel_base_m: 0.5,
         counts_per_rev: 2000.0,
+        soak: None,
     };
     let lidar_probe = |port| Device::Lidar {
         port,
         scans: 2,
         intensities: false,
+        soak: None,
     };
     assert!(run(Args {
         device: motor_probe(dir.path().join("motor"))
@@ -95,4 +98,61 @@ fn probes_fail_clearly_on_the_wrong_device() {
     })
     .unwrap_err();
     assert!(format!("{err:#}").contains("No such file"), "{err:#}");
+}
+
+/// `--soak` keeps the stream and the exchange going through a stall and a vanishing device.
+#[test]
+fn soak_probes_ride_through_stalls_and_vanishing() {
+    let dir = tempfile::tempdir().unwrap();
+    let faults = Faults {
+        stall: Some(hil_sim::fakes::faults::Window {
+            period: Duration::from_millis(1500),
+            length: Duration::from_millis(500),
+        }),
+        vanish: Some(hil_sim::fakes::faults::Window {
+            period: Duration::from_millis(2300),
+            length: Duration::from_millis(300),
+        }),
+        ..Faults::default()
+    };
+    let lidar = Arc::new(Mutex::new(Utm30lx::new(
+        Box::new(RectRoom::default()),
+        Instant::now(),
+    )));
+    let motor = Arc::new(Mutex::new(RoboClaw::new(
+        RoboClawModel::default(),
+        Instant::now(),
+    )));
+    let _l = spawn(lidar, &dir.path().join("lidar"), faults.clone(), 1).unwrap();
+    let _m = spawn(motor, &dir.path().join("motor"), faults, 1).unwrap();
+    // Plain probes give up at the first stall; the soak must ride through several.
+    let plain = run(Args {
+        device: Device::Lidar {
+            port: dir.path().join("lidar"),
+            scans: 200,
+            intensities: false,
+            soak: None,
+        },
+    });
+    assert!(plain.is_err(), "the stall did not happen");
+    let soak = run(Args {
+        device: Device::Lidar {
+            port: dir.path().join("lidar"),
+            scans: 0,
+            intensities: false,
+            soak: Some(4.0),
+        },
+    });
+    assert!(soak.is_ok(), "{soak:?}");
+    let soak = run(Args {
+        device: Device::Motor {
+            port: dir.path().join("motor"),
+            address: 0x80,
+            wheel_radius_m: 0.1,
+            wheel_base_m: 0.5,
+            counts_per_rev: 2000.0,
+            soak: Some(3.0),
+        },
+    });
+    assert!(soak.is_ok(), "{soak:?}");
 }

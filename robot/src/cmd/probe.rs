@@ -7,7 +7,7 @@ use crate::devices::scip2::{LidarConfig, Utm30lx};
 use crate::devices::{Battery, Lidar, WheelDrive};
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,6 +28,10 @@ pub enum Device {
         /// Stream with intensities (ME).
         #[arg(long)]
         intensities: bool,
+        /// Instead of a few scans, hold the stream this many seconds through whatever the
+        /// device does (stalls, disconnects), then print what was received and recovered.
+        #[arg(long)]
+        soak: Option<f64>,
     },
     /// A RoboClaw (packet serial): version, battery, encoders, speeds, status.
     Motor {
@@ -42,6 +46,10 @@ pub enum Device {
         wheel_base_m: f64,
         #[arg(long, default_value_t = 2000.0)]
         counts_per_rev: f64,
+        /// Also run a 40 Hz command/odometry exchange (slow forward) for this many seconds,
+        /// through whatever the device does, then print what was exchanged and recovered.
+        #[arg(long)]
+        soak: Option<f64>,
     },
 }
 
@@ -51,20 +59,29 @@ pub fn run(args: Args) -> Result<()> {
             port,
             scans,
             intensities,
-        } => probe_lidar(port, scans, intensities),
+            soak,
+        } => match soak {
+            Some(seconds) => soak_lidar(port, intensities, seconds),
+            None => probe_lidar(port, scans, intensities),
+        },
         Device::Motor {
             port,
             address,
             wheel_radius_m,
             wheel_base_m,
             counts_per_rev,
+            soak,
         } => {
             let geometry = WheelGeometry {
                 wheel_radius_m,
                 wheel_base_m,
                 counts_per_rev,
             };
-            probe_motor(port, address, geometry)
+            probe_motor(port.clone(), address, geometry)?;
+            match soak {
+                Some(seconds) => soak_motor(port, address, geometry, seconds),
+                None => Ok(()),
+            }
         }
     }
 }
@@ -122,6 +139,100 @@ fn probe_lidar(port: PathBuf, scans: usize, intensities: bool) -> Result<()> {
         h.scans, h.stalls, h.reconnects, h.wire.bad_replies
     );
     lidar.shutdown().context("stopping the stream")?;
+    Ok(())
+}
+
+/// Holds the scan stream for `seconds`, letting the driver recover from every fault.
+fn soak_lidar(port: PathBuf, intensities: bool, seconds: f64) -> Result<()> {
+    let mut config = LidarConfig::new(&port);
+    config.intensities = intensities;
+    let mut lidar = Utm30lx::new(config);
+    let t0 = Instant::now();
+    let (mut scans, mut errors) = (0u64, 0u64);
+    let mut last = Instant::now();
+    let mut worst_gap = Duration::ZERO;
+    while t0.elapsed().as_secs_f64() < seconds {
+        match lidar.next_scan() {
+            Ok(_) => {
+                scans += 1;
+                worst_gap = worst_gap.max(last.elapsed());
+                last = Instant::now();
+            }
+            Err(e) => {
+                errors += 1;
+                eprintln!("{:>7.2} s: {e}", t0.elapsed().as_secs_f64());
+            }
+        }
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let h = lidar.health();
+    println!(
+        "soak: {secs:.1} s, {scans} scans ({:.1} Hz), worst gap {:.3} s, {errors} errors reported, \
+         {} stalls, {} reconnects, {} failed connects, {} bad replies",
+        scans as f64 / secs,
+        worst_gap.as_secs_f64(),
+        h.stalls,
+        h.reconnects,
+        h.failed_connects,
+        h.wire.bad_replies
+    );
+    lidar.shutdown().context("stopping the stream")?;
+    if scans == 0 {
+        bail!("no scan in {secs:.1} s from {}", port.display());
+    }
+    Ok(())
+}
+
+/// A 40 Hz loop of speed command + encoder read for `seconds`, as the control loop will run it.
+fn soak_motor(port: PathBuf, address: u8, geometry: WheelGeometry, seconds: f64) -> Result<()> {
+    let mut config = MotorConfig::new(&port, geometry);
+    config.address = address;
+    let mut m = RoboClaw::new(config);
+    let period = Duration::from_millis(25);
+    let t0 = Instant::now();
+    let (mut cycles, mut ok, mut errors) = (0u64, 0u64, 0u64);
+    let mut last_ok = Instant::now();
+    let mut worst_gap = Duration::ZERO;
+    let speeds = crate::devices::WheelSpeeds {
+        left_mps: 0.3,
+        right_mps: 0.3,
+    };
+    while t0.elapsed().as_secs_f64() < seconds {
+        let due = t0 + period * (cycles as u32 + 1);
+        cycles += 1;
+        let step = m.set_wheel_speeds(speeds).and_then(|()| m.read_encoders());
+        match step {
+            Ok(_) => {
+                ok += 1;
+                worst_gap = worst_gap.max(last_ok.elapsed());
+                last_ok = Instant::now();
+            }
+            Err(_) => errors += 1,
+        }
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+    }
+    let stopped = m.stop();
+    let secs = t0.elapsed().as_secs_f64();
+    let h = m.health();
+    println!(
+        "soak: {secs:.1} s, {cycles} cycles ({:.1} Hz), {ok} ok, {errors} failed, worst gap {:.3} s, \
+         {} reconnects, {} lost, {} bad-CRC replies, {} timeouts",
+        cycles as f64 / secs,
+        worst_gap.as_secs_f64(),
+        h.reconnects,
+        h.lost,
+        h.wire.bad_replies,
+        h.wire.timeouts
+    );
+    stopped.context("stopping the wheels")?;
+    if ok == 0 {
+        bail!(
+            "no successful exchange in {secs:.1} s with {}",
+            port.display()
+        );
+    }
     Ok(())
 }
 
