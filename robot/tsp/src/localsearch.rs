@@ -56,14 +56,15 @@ impl Candidates {
     }
 }
 
-/// A tour with node positions, for O(1) successor and order queries.
-struct Tour {
-    order: Vec<usize>,
-    pos: Vec<usize>,
+/// A tour with node positions, for O(1) successor and order queries (shared with the
+/// symmetric local search, which adds reversal).
+pub(crate) struct Tour {
+    pub(crate) order: Vec<usize>,
+    pub(crate) pos: Vec<usize>,
 }
 
 impl Tour {
-    fn new(order: Vec<usize>) -> Self {
+    pub(crate) fn new(order: Vec<usize>) -> Self {
         let mut pos = vec![0; order.len()];
         for (p, &x) in order.iter().enumerate() {
             pos[x] = p;
@@ -71,15 +72,15 @@ impl Tour {
         Self { order, pos }
     }
 
-    fn n(&self) -> usize {
+    pub(crate) fn n(&self) -> usize {
         self.order.len()
     }
 
-    fn succ(&self, x: usize) -> usize {
+    pub(crate) fn succ(&self, x: usize) -> usize {
         self.order[(self.pos[x] + 1) % self.n()]
     }
 
-    fn pred(&self, x: usize) -> usize {
+    pub(crate) fn pred(&self, x: usize) -> usize {
         self.order[(self.pos[x] + self.n() - 1) % self.n()]
     }
 

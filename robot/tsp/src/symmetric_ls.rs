@@ -5,30 +5,10 @@
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::localsearch::Tour;
 use crate::Matrix;
 
-struct Tour {
-    order: Vec<usize>,
-    pos: Vec<usize>,
-}
-
 impl Tour {
-    fn new(order: Vec<usize>) -> Self {
-        let mut pos = vec![0; order.len()];
-        for (p, &x) in order.iter().enumerate() {
-            pos[x] = p;
-        }
-        Self { order, pos }
-    }
-    fn n(&self) -> usize {
-        self.order.len()
-    }
-    fn succ(&self, x: usize) -> usize {
-        self.order[(self.pos[x] + 1) % self.n()]
-    }
-    fn pred(&self, x: usize) -> usize {
-        self.order[(self.pos[x] + self.n() - 1) % self.n()]
-    }
     /// Reverses positions `i..=j` (i ≤ j).
     fn reverse(&mut self, mut i: usize, mut j: usize) {
         while i < j {
