@@ -87,18 +87,7 @@ pub fn solve(m: &Matrix, opts: &SolveOptions) -> Solution {
     let start = Instant::now();
     let deadline = start + opts.time_limit;
     let n = m.n();
-    let finish = |tour: Vec<usize>, lower: i64| {
-        let tour = rotate_to_zero(tour);
-        let length = tour_length(m, &tour);
-        let lower_bound = lower.min(length);
-        Solution {
-            proven_optimal: lower_bound == length,
-            tour,
-            length,
-            lower_bound,
-            seconds: start.elapsed().as_secs_f64(),
-        }
-    };
+    let finish = |tour: Vec<usize>, lower: i64| solution(m, tour, lower, start);
     if n <= 3 {
         let a = (0..n).collect::<Vec<_>>();
         let b = if n == 3 { vec![0, 2, 1] } else { a.clone() };
@@ -318,7 +307,12 @@ fn finish_sym(m: &Matrix, opts: &SolveOptions, start: Instant, deadline: Instant
             })
             .fold(0i64, i64::saturating_add);
     }
-    let tour = rotate_to_zero(search.best_tour.clone());
+    solution(m, search.best_tour.clone(), lower, start)
+}
+
+/// The result for `tour` with bound `lower`: proven exactly when the bound reaches the length.
+fn solution(m: &Matrix, tour: Vec<usize>, lower: i64, start: Instant) -> Solution {
+    let tour = rotate_to_zero(tour);
     let length = tour_length(m, &tour);
     let lower_bound = lower.min(length);
     Solution {
