@@ -3,5 +3,6 @@
 
 pub mod cmd;
 pub mod devices;
+pub mod laser;
 pub mod plan;
 pub mod synth;

@@ -12,6 +12,7 @@ pub mod geometry;
 pub mod map;
 #[cfg(feature = "std")]
 pub mod map_io;
+pub mod raycast;
 pub mod roboclaw;
 pub mod scip2;
 pub mod tour;
