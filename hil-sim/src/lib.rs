@@ -3,3 +3,4 @@
 
 pub mod fakes;
 pub mod world;
+pub mod run;

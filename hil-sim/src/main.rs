@@ -8,6 +8,7 @@ use hil_sim::fakes::pty::Pty;
 use hil_sim::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use hil_sim::fakes::runner::run;
 use hil_sim::fakes::utm30lx::Utm30lx;
+use hil_sim::run::{RunConfig, Transport};
 use hil_sim::world::scene::RectRoom;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
@@ -18,7 +19,7 @@ use std::time::Instant;
 #[command(
     name = "hil-sim",
     version,
-    about = "Fake robot devices on pseudo-terminals"
+    about = "Hardware-in-the-loop simulation: fake robot devices on pseudo-terminals, a simulated store"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -31,6 +32,86 @@ enum Command {
     Lidar(DeviceArgs),
     /// A fake RoboClaw motor controller (packet serial, address 0x80).
     Motor(DeviceArgs),
+    /// Drive one tour in the simulated store (people, boxes, fake devices) and score it.
+    Run(RunArgs),
+}
+
+#[derive(clap::Args)]
+struct RunArgs {
+    /// The store map (ROS map_server YAML).
+    #[arg(long)]
+    map: PathBuf,
+    /// The tour to drive; without it one is planned (contour mode) into OUT/plan/.
+    #[arg(long)]
+    tour: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// People walking the store.
+    #[arg(long, default_value_t = 4)]
+    people: usize,
+    /// Boxes (about 0.3 m × 0.3 m) left on the route, not in the map.
+    #[arg(long, default_value_t = 3)]
+    boxes: usize,
+    #[arg(long, value_enum, default_value_t = Transport::Inproc)]
+    transport: Transport,
+    /// Where report.json and trajectory.png go.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the run as a CARMEN log (ROBOTLASER1 + ODOM; in-process transport).
+    #[arg(long)]
+    carmen: Option<PathBuf>,
+    /// Give up after this many seconds (default: three times the tour at speed, plus 2 min).
+    #[arg(long)]
+    max_duration: Option<f64>,
+    /// Tour speed, m/s.
+    #[arg(long, default_value_t = 0.5)]
+    speed: f64,
+    /// The robot binary for the pty transport (default: next to this one).
+    #[arg(long)]
+    robot_bin: Option<PathBuf>,
+}
+
+fn run_tour(a: RunArgs) -> Result<()> {
+    anyhow::ensure!(
+        a.carmen.is_none() || a.transport == Transport::Inproc,
+        "--carmen needs --transport inproc"
+    );
+    let cfg = RunConfig {
+        map: a.map,
+        tour: a.tour,
+        seed: a.seed,
+        people: a.people,
+        boxes: a.boxes,
+        transport: a.transport,
+        out: a.out,
+        carmen: a.carmen,
+        max_duration_s: a.max_duration,
+        speed_mps: a.speed,
+        robot_bin: a.robot_bin,
+    };
+    let r = hil_sim::run::run(&cfg)?;
+    println!(
+        "{} in {:.1} s: collisions {}, min clearance {:.3} m, loc rmse {:.3} m (max {:.3}), \
+         heading rmse {:.2} deg, coverage {:.3}, skipped {:.2} m, driven {:.1} m of {:.1} m \
+         planned ({:+.2} %), loop p50 {:.3} ms p99 {:.3} ms, {} deadline misses",
+        if r.finished { "finished" } else { "NOT finished" },
+        r.duration_s,
+        r.collisions,
+        r.min_clearance_m,
+        r.loc_rmse_m,
+        r.loc_max_error_m,
+        r.heading_rmse_deg,
+        r.coverage,
+        r.skipped_m,
+        r.driven_length_m,
+        r.planned_length_m,
+        r.driven_vs_planned_pct,
+        r.loop_p50_ms,
+        r.loop_p99_ms,
+        r.deadline_misses
+    );
+    println!("report: {}", cfg.out.join("report.json").display());
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -48,16 +129,29 @@ struct DeviceArgs {
 }
 
 fn main() -> Result<()> {
-    let cli = Cli::parse();
+    match Cli::parse().command {
+        Command::Run(a) => run_tour(a),
+        Command::Lidar(a) => run_fake(Fake::Lidar, &a),
+        Command::Motor(a) => run_fake(Fake::Motor, &a),
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Fake {
+    Lidar,
+    Motor,
+}
+
+fn run_fake(kind: Fake, args: &DeviceArgs) -> Result<()> {
+    let name = match kind {
+        Fake::Lidar => "lidar",
+        Fake::Motor => "motor",
+    };
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, Arc::clone(&stop))
             .context("cannot install the signal handler")?;
     }
-    let (name, args) = match &cli.command {
-        Command::Lidar(a) => ("lidar", a),
-        Command::Motor(a) => ("motor", a),
-    };
     let faults: Faults = args.faults.iter().copied().collect();
     let pty = Pty::create(&args.link)
         .with_context(|| format!("cannot create the {name} pty at {}", args.link.display()))?;
@@ -67,12 +161,12 @@ fn main() -> Result<()> {
         args.link.display()
     );
     let (link, seed) = (args.link.clone(), args.seed);
-    let result = match &cli.command {
-        Command::Lidar(_) => {
+    let result = match kind {
+        Fake::Lidar => {
             let dev = Mutex::new(Utm30lx::new(Box::new(RectRoom::default()), Instant::now()));
             run(&dev, pty, link, faults, seed, &stop)
         }
-        Command::Motor(_) => {
+        Fake::Motor => {
             let dev = Mutex::new(RoboClaw::new(RoboClawModel::default(), Instant::now()));
             run(&dev, pty, link, faults, seed, &stop)
         }

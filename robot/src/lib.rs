@@ -2,6 +2,7 @@
 //! the `robot` binary runs.
 
 pub mod cmd;
+pub mod control;
 pub mod devices;
 pub mod laser;
 pub mod plan;

@@ -27,6 +27,8 @@ enum Command {
     Solve(robot::cmd::solve::Args),
     /// Connect to a device (laser or motor controller), print its identity and a few readings.
     Probe(robot::cmd::probe::Args),
+    /// Drive a tour on the laser and motor controller: localize, follow, avoid; record the run.
+    Drive(robot::cmd::drive::Args),
 }
 
 #[derive(Subcommand)]
@@ -43,5 +45,6 @@ fn main() -> Result<()> {
         Command::Plan(a) => robot::cmd::plan::run(a),
         Command::Solve(a) => robot::cmd::solve::run(a),
         Command::Probe(a) => robot::cmd::probe::run(a),
+        Command::Drive(a) => robot::cmd::drive::run(a),
     }
 }

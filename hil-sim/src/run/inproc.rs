@@ -1,0 +1,213 @@
+//! The in-process transport: world, people, fake devices and the robot's control step on one
+//! simulated clock, 1 ms physics ticks, a control cycle every 25 ms. Nothing here reads the wall
+//! clock except to time the control step, so the same seed gives the same run.
+
+use super::host::{LidarHost, MotorHost};
+use super::score::Sample;
+use super::{score, time_limit_s, Report, RunConfig, Tracks, ROBOT_RADIUS_M};
+use crate::fakes::faults::Faults;
+use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
+use crate::fakes::runner::{FakeDevice, Injector};
+use crate::fakes::utm30lx::Utm30lx;
+use crate::world::boxes::BoxObstacle;
+use crate::world::people::{Crowd, CrowdParams};
+use crate::world::store::{World, WorldParams};
+use anyhow::{Context, Result};
+use robot::control::step::{ControlConfig, Controller, CycleInput, Event, Mode, StopReason};
+use robot::control::timing::LoopTiming;
+use robot::laser::LaserScan;
+use robot::localize::carmen::CarmenWriter;
+use shared::geometry::{Point2, Pose2};
+use shared::map::OccupancyGrid;
+use shared::tour::Tour;
+use std::io::BufWriter;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const TICK_NS: u64 = 1_000_000;
+const CROWD_EVERY: u64 = 5;
+const TRACK_EVERY_NS: u64 = 500_000_000;
+
+/// The control configuration both transports use.
+pub fn control_config(cfg: &RunConfig) -> ControlConfig {
+    let mut c = ControlConfig::default();
+    c.hl.max_speed_mps = cfg.speed_mps;
+    c.hl.robot_radius_m = ROBOT_RADIUS_M;
+    c
+}
+
+/// Where the robot really starts: at the dock, off by a few centimetres and a degree, as a real
+/// docking station leaves it.
+pub fn start_pose(dock: Pose2, seed: u64) -> Pose2 {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xd0c4);
+    Pose2::new(
+        dock.x + rng.random_range(-0.03..0.03),
+        dock.y + rng.random_range(-0.03..0.03),
+        dock.theta + rng.random_range(-1.0f64..1.0).to_radians(),
+    )
+}
+
+pub fn run(
+    cfg: &RunConfig,
+    grid: &OccupancyGrid,
+    tour: &Tour,
+) -> Result<(Report, Tracks, Vec<BoxObstacle>)> {
+    let base = Instant::now();
+    let at = |ns: u64| base + Duration::from_nanos(ns);
+    let map = Arc::new(grid.clone());
+    let start = start_pose(tour.dock, cfg.seed);
+    let mut world = World::new(
+        Arc::clone(&map),
+        tour,
+        start,
+        WorldParams {
+            seed: cfg.seed,
+            boxes: cfg.boxes,
+            footprint_radius_m: ROBOT_RADIUS_M,
+            ..WorldParams::default()
+        },
+    )
+    .context("cannot build the simulated store")?;
+    let mut crowd = Crowd::new(
+        grid,
+        CrowdParams {
+            people: cfg.people,
+            seed: cfg.seed ^ 0x9e37_79b9,
+            ..CrowdParams::default()
+        },
+        start.position(),
+    )
+    .context("cannot place the people")?;
+
+    let mut lidar = Utm30lx::new(Box::new(world.scene()), at(0)).with_timer(0, at(0));
+    let mut motor = RoboClaw::new(RoboClawModel::default(), at(0));
+    let mut lidar_inj = Injector::new(Faults::default(), cfg.seed);
+    let mut motor_inj = Injector::new(Faults::default(), cfg.seed ^ 1);
+    let mut lidar_host = LidarHost::start(&mut lidar, at(0), &mut lidar_inj)?;
+    let config = control_config(cfg);
+    let mut motor_host = MotorHost::new(0x80, config.wheels, 1.0);
+    let period = config.period_ns;
+    let laser_pose = config.laser_pose;
+    let mut controller = Controller::new(grid, tour, config, cfg.seed, 0)?;
+    let mut carmen = match &cfg.carmen {
+        Some(p) => Some(CarmenWriter::new(BufWriter::new(
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?,
+        ))),
+        None => None,
+    };
+
+    let limit_ns = (time_limit_s(cfg, tour) * 1e9) as u64;
+    let mut scan = LaserScan {
+        ranges: Vec::with_capacity(1081),
+        ..LaserScan::default()
+    };
+    let mut fresh = false;
+    let mut timing = LoopTiming::new(period);
+    let mut tracks = Tracks {
+        people: vec![Vec::new(); cfg.people],
+        ..Tracks::default()
+    };
+    let mut samples = Vec::new();
+    let mut people = Vec::with_capacity(cfg.people);
+    let mut idle = Vec::new();
+    let (mut finished, mut obstacle_stops, mut collisions_seen) = (false, 0u64, 0u64);
+    let mut t: u64 = 0;
+    while t <= limit_ns {
+        t += TICK_NS;
+        let now = at(t);
+        idle.clear();
+        motor.tick(now, &mut motor_inj, &mut idle);
+        world.step(TICK_NS as f64 * 1e-9, motor.speeds());
+        if (t / TICK_NS) % CROWD_EVERY == 0 {
+            let robot = world.robot_pose();
+            let (v, _) = world.twist();
+            let vel = Point2::new(v * robot.theta.cos(), v * robot.theta.sin());
+            crowd.step(
+                (CROWD_EVERY * TICK_NS) as f64 * 1e-9,
+                robot.position(),
+                ROBOT_RADIUS_M,
+                vel,
+            );
+            people.clear();
+            people.extend(crowd.people().iter().map(|p| (p.position, p.radius_m)));
+            world.set_people(&people);
+        }
+        if world.collisions() > collisions_seen {
+            collisions_seen = world.collisions();
+            tracks.collisions.push(world.robot_pose().position());
+        }
+        lidar.set_scene(Box::new(world.scene()));
+        if lidar_host.poll(&mut lidar, now, &mut lidar_inj, &mut scan) {
+            fresh = true;
+        }
+        if t % period != 0 {
+            continue;
+        }
+        let encoders = motor_host
+            .read_encoders(&mut motor, now, &mut motor_inj)
+            .ok()
+            .map(|c| (t, c));
+        let input = CycleInput {
+            now_ns: t,
+            scan: fresh.then_some(&scan),
+            encoders,
+            device_fault: false,
+        };
+        let clock = Instant::now();
+        let out = controller.step(&input);
+        timing.record(u64::try_from(clock.elapsed().as_nanos()).unwrap_or(u64::MAX));
+        motor_host.set_speeds(&mut motor, out.wheels, now, &mut motor_inj)?;
+        if let Some(w) = carmen.as_mut() {
+            let t_s = t as f64 * 1e-9;
+            let odom = controller.odometry_pose();
+            if fresh {
+                w.write_scan(&scan, odom, laser_pose, scan.stamp_ns as f64 * 1e-9)?;
+            }
+            w.write_odom(odom, out.twist.v_mps, out.twist.w_radps, t_s)?;
+        }
+        fresh = false;
+        obstacle_stops += out
+            .events
+            .iter()
+            .filter(|e| matches!(e, Event::Stopped(StopReason::Obstacle)))
+            .count() as u64;
+        let t_s = t as f64 * 1e-9;
+        let truth = world.robot_pose();
+        tracks.truth.push((t_s, truth));
+        tracks.estimate.push((t_s, out.pose));
+        samples.push(Sample {
+            t_s,
+            truth,
+            estimate: out.pose,
+        });
+        if t % TRACK_EVERY_NS == 0 {
+            for (track, p) in tracks.people.iter_mut().zip(crowd.people()) {
+                track.push(p.position);
+            }
+        }
+        if out.mode == Mode::Finished {
+            finished = true;
+            break;
+        }
+    }
+    if let Some(w) = carmen {
+        w.finish()?;
+    }
+    let (skipped_m, skipped_waypoints) = controller.follower().skipped();
+    let report = Report {
+        finished,
+        collisions: world.collisions(),
+        min_clearance_m: world.min_clearance_m(),
+        skipped_m,
+        skipped_waypoints,
+        loop_p50_ms: timing.quantile_ms(0.5),
+        loop_p99_ms: timing.quantile_ms(0.99),
+        loop_max_ms: timing.max_ms(),
+        deadline_misses: timing.misses(),
+        cycles: timing.cycles(),
+        obstacle_stops,
+        ..score(cfg, tour, &tracks, &samples)
+    };
+    Ok((report, tracks, world.boxes().to_vec()))
+}

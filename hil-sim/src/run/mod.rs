@@ -1,0 +1,218 @@
+//! `hil-sim run`: one tour in the simulated store, scored against the ground truth.
+//!
+//! Two transports with the same protocol code: [`inproc`] steps the fake devices and the
+//! robot's control step on simulated time in one process (deterministic, as fast as the CPU
+//! allows); [`pty`] runs the fakes on pseudo-terminals in real time and the real `robot drive`
+//! binary against them.
+
+pub mod host;
+pub mod inproc;
+pub mod pty;
+pub mod score;
+
+use anyhow::{Context, Result};
+use robot::plan::planner::{Maps, PlanParams, Planner};
+use serde::Serialize;
+use shared::geometry::{Point2, Pose2};
+use shared::map::OccupancyGrid;
+use shared::tour::{SegmentMode, Tour};
+use std::path::{Path, PathBuf};
+
+/// The robot's footprint radius; tours are planned with a 5 cm margin on top.
+pub const ROBOT_RADIUS_M: f64 = 0.25;
+pub const PLAN_RADIUS_M: f64 = 0.30;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// Fakes on pseudo-terminals, real time, the real `robot drive` binary.
+    Pty,
+    /// Everything in this process on simulated time.
+    Inproc,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunConfig {
+    pub map: PathBuf,
+    pub tour: Option<PathBuf>,
+    pub seed: u64,
+    pub people: usize,
+    pub boxes: usize,
+    pub transport: Transport,
+    pub out: PathBuf,
+    pub carmen: Option<PathBuf>,
+    /// Give up after this much (simulated or real) time; default from the tour's length.
+    pub max_duration_s: Option<f64>,
+    pub speed_mps: f64,
+    /// The `robot` binary for the pty transport.
+    pub robot_bin: Option<PathBuf>,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Report {
+    pub map: String,
+    pub transport: &'static str,
+    pub seed: u64,
+    pub people: usize,
+    pub boxes: usize,
+    pub finished: bool,
+    pub collisions: u64,
+    pub min_clearance_m: f64,
+    pub loc_rmse_m: f64,
+    pub loc_max_error_m: f64,
+    pub heading_rmse_deg: f64,
+    pub coverage: f64,
+    pub uncovered_m: f64,
+    pub skipped_m: f64,
+    pub skipped_waypoints: usize,
+    pub planned_length_m: f64,
+    pub driven_length_m: f64,
+    pub driven_vs_planned_pct: f64,
+    pub duration_s: f64,
+    /// Wall-clock figures: they vary run to run, unlike everything above.
+    pub loop_p50_ms: f64,
+    pub loop_p99_ms: f64,
+    pub loop_max_ms: f64,
+    pub deadline_misses: u64,
+    pub cycles: u64,
+    pub obstacle_stops: u64,
+}
+
+/// The ground truth and the robot's view of one run, for the report and the picture.
+#[derive(Debug, Clone, Default)]
+pub struct Tracks {
+    pub truth: Vec<(f64, Pose2)>,
+    pub estimate: Vec<(f64, Pose2)>,
+    pub people: Vec<Vec<Point2>>,
+    pub collisions: Vec<Point2>,
+}
+
+/// Loads the map and the tour, planning one (contour mode) when none is given; the plan is kept
+/// under `out/plan/`.
+pub fn map_and_tour(cfg: &RunConfig) -> Result<(OccupancyGrid, Tour)> {
+    let map = shared::map_io::load_ros_map(&cfg.map)?;
+    let tour = match &cfg.tour {
+        Some(p) => robot::control::tour_file::read_tour(p)?,
+        None => {
+            let tour = plan(&map.grid, &cfg.map)?;
+            let dir = cfg.out.join("plan");
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let path = dir.join("tour.json");
+            std::fs::write(&path, serde_json::to_string_pretty(&tour)? + "\n")
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            tour
+        }
+    };
+    Ok((map.grid, tour))
+}
+
+fn plan(grid: &OccupancyGrid, map_path: &Path) -> Result<Tour> {
+    let mut params = PlanParams::default();
+    params.costs.robot_radius_m = PLAN_RADIUS_M;
+    params.segments.robot_radius_m = PLAN_RADIUS_M;
+    let name = map_path
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let maps = Maps::new(grid.clone(), &params);
+    let planner = Planner::new(&maps, &name, params)
+        .with_context(|| format!("planning {}", map_path.display()))?;
+    let dock = planner.dock(&planner.segments(SegmentMode::Contour).segments)?;
+    Ok(planner.plan_mode(SegmentMode::Contour, dock.pose)?.tour)
+}
+
+/// Runs one tour with the configured transport and writes `report.json`, `trajectory.png` and
+/// the true and estimated tracks (`truth.tsv`, `estimate.tsv`).
+pub fn run(cfg: &RunConfig) -> Result<Report> {
+    std::fs::create_dir_all(&cfg.out)
+        .with_context(|| format!("cannot create {}", cfg.out.display()))?;
+    let (grid, tour) = map_and_tour(cfg)?;
+    let (report, tracks, boxes) = match cfg.transport {
+        Transport::Inproc => inproc::run(cfg, &grid, &tour)?,
+        Transport::Pty => pty::run(cfg, &grid, &tour)?,
+    };
+    let path = cfg.out.join("report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    write_track(&cfg.out.join("truth.tsv"), &tracks.truth)?;
+    write_track(&cfg.out.join("estimate.tsv"), &tracks.estimate)?;
+    let truth: Vec<Pose2> = tracks.truth.iter().map(|(_, p)| *p).collect();
+    let estimate: Vec<Pose2> = tracks.estimate.iter().map(|(_, p)| *p).collect();
+    let img = crate::render::render_trajectory(&crate::render::TrajectoryDrawing {
+        grid: &grid,
+        tour: &tour,
+        truth: &truth,
+        estimate: &estimate,
+        people_tracks: &tracks.people,
+        boxes: &boxes,
+        collisions: &tracks.collisions,
+    });
+    let png = cfg.out.join("trajectory.png");
+    img.save(&png)
+        .with_context(|| format!("cannot write {}", png.display()))?;
+    Ok(report)
+}
+
+/// `t x y yaw` per line, seconds since the run started.
+fn write_track(path: &Path, track: &[(f64, Pose2)]) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::from("t\tx\ty\tyaw\n");
+    for (t, p) in track {
+        let _ = writeln!(text, "{t:.4}\t{:.5}\t{:.5}\t{:.6}", p.x, p.y, p.theta);
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// The default time limit: three times the tour at speed, plus two minutes.
+pub fn time_limit_s(cfg: &RunConfig, tour: &Tour) -> f64 {
+    cfg.max_duration_s
+        .unwrap_or(3.0 * tour.total_length_m / cfg.speed_mps + 120.0)
+}
+
+/// Builds the scored part of the report from the tracks.
+pub fn score(
+    cfg: &RunConfig,
+    tour: &Tour,
+    tracks: &Tracks,
+    samples: &[score::Sample],
+) -> Report {
+    let truth: Vec<Pose2> = tracks.truth.iter().map(|(_, p)| *p).collect();
+    let loc = score::localization_error(samples);
+    let (coverage, uncovered_m) = score::coverage(tour, &truth);
+    let driven = score::driven_length(&truth);
+    Report {
+        map: cfg.map.display().to_string(),
+        transport: match cfg.transport {
+            Transport::Pty => "pty",
+            Transport::Inproc => "inproc",
+        },
+        seed: cfg.seed,
+        people: cfg.people,
+        boxes: cfg.boxes,
+        finished: false,
+        collisions: 0,
+        min_clearance_m: 0.0,
+        loc_rmse_m: loc.rmse_m,
+        loc_max_error_m: loc.max_m,
+        heading_rmse_deg: loc.heading_rmse_deg,
+        coverage,
+        uncovered_m,
+        skipped_m: 0.0,
+        skipped_waypoints: 0,
+        planned_length_m: tour.total_length_m,
+        driven_length_m: driven,
+        driven_vs_planned_pct: if tour.total_length_m > 0.0 {
+            100.0 * (driven - tour.total_length_m) / tour.total_length_m
+        } else {
+            0.0
+        },
+        duration_s: tracks.truth.last().map_or(0.0, |(t, _)| *t),
+        loop_p50_ms: 0.0,
+        loop_p99_ms: 0.0,
+        loop_max_ms: 0.0,
+        deadline_misses: 0,
+        cycles: 0,
+        obstacle_stops: 0,
+    }
+}

@@ -1,0 +1,305 @@
+//! Tour following: the tour's waypoints become goals one after another. A waypoint counts once
+//! reached or passed; one the robot makes no progress toward is skipped after a timeout, and the
+//! shelf length it stood for is recorded so a run reports what it could not see.
+//!
+//! The obstacle avoidance steers toward a carrot a fixed distance ahead along the nominal path
+//! (from the robot's projection onto the current leg), so after any detour the robot returns to
+//! the path it was planned to drive, which is what keeps the camera at the planned offset.
+
+use serde::{Deserialize, Serialize};
+use shared::geometry::{Point2, Pose2};
+use shared::tour::{Waypoint, WaypointKind};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FollowParams {
+    /// A waypoint within this distance is reached.
+    pub reach_m: f64,
+    /// A waypoint is passed once the robot is beyond the line through it, perpendicular to the
+    /// leg, and within this distance (a detour around a box passes waypoints it cannot touch).
+    pub pass_m: f64,
+    /// How far ahead along the path the steering target sits.
+    pub lookahead_m: f64,
+    /// The final waypoint (the dock) must be reached within this distance.
+    pub finish_m: f64,
+    /// A waypoint whose distance has not shrunk by `progress_m` for this long is skipped.
+    pub skip_after_s: f64,
+    pub progress_m: f64,
+}
+
+impl Default for FollowParams {
+    fn default() -> Self {
+        Self {
+            reach_m: 0.15,
+            pass_m: 1.0,
+            lookahead_m: 0.5,
+            finish_m: 0.25,
+            skip_after_s: 25.0,
+            progress_m: 0.05,
+        }
+    }
+}
+
+/// What changed in one update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FollowEvent {
+    Reached(usize),
+    Skipped { index: usize, shelf_m: f64 },
+    Finished,
+}
+
+/// Which side the shelf being photographed is on, for the avoidance's bias.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Leg {
+    Transit,
+    Capture,
+}
+
+#[derive(Debug, Clone)]
+pub struct Follower {
+    params: FollowParams,
+    waypoints: Vec<Waypoint>,
+    /// The waypoint being driven to; `waypoints.len()` once finished.
+    next: usize,
+    /// Closest distance to `next` so far, and when it last improved.
+    best_m: f64,
+    best_at_ns: u64,
+    skipped_m: f64,
+    skipped: usize,
+}
+
+impl Follower {
+    /// The robot starts at the first waypoint (the dock), which therefore counts as reached.
+    pub fn new(waypoints: Vec<Waypoint>, params: FollowParams, now_ns: u64) -> Self {
+        let next = usize::from(!waypoints.is_empty());
+        Self {
+            params,
+            waypoints,
+            next,
+            best_m: f64::INFINITY,
+            best_at_ns: now_ns,
+            skipped_m: 0.0,
+            skipped: 0,
+        }
+    }
+
+    pub fn finished(&self) -> bool {
+        self.next >= self.waypoints.len()
+    }
+
+    /// Index of the waypoint being driven to.
+    pub fn next_index(&self) -> usize {
+        self.next
+    }
+
+    pub fn waypoints(&self) -> &[Waypoint] {
+        &self.waypoints
+    }
+
+    /// Shelf length (capture legs) given up so far, and how many waypoints were skipped.
+    pub fn skipped(&self) -> (f64, usize) {
+        (self.skipped_m, self.skipped)
+    }
+
+    /// The kind of leg being driven: capture when the leg ends on a capture waypoint.
+    pub fn leg(&self) -> Leg {
+        match self.waypoints.get(self.next) {
+            Some(w) if w.kind == WaypointKind::Capture => Leg::Capture,
+            _ => Leg::Transit,
+        }
+    }
+
+    fn point(&self, i: usize) -> Point2 {
+        let w = &self.waypoints[i];
+        Point2::new(w.x, w.y)
+    }
+
+    /// Advances past reached, passed and hopeless waypoints; at most one event per waypoint,
+    /// appended to `events` (which the caller bounds).
+    pub fn update(&mut self, pose: Pose2, now_ns: u64, mut emit: impl FnMut(FollowEvent)) {
+        let here = pose.position();
+        while !self.finished() {
+            let i = self.next;
+            let p = self.point(i);
+            let d = here.dist(p);
+            let last = i + 1 == self.waypoints.len();
+            let reached = if last {
+                d <= self.params.finish_m
+            } else {
+                d <= self.params.reach_m || (self.beyond(i, here) && d <= self.params.pass_m)
+            };
+            if reached {
+                emit(FollowEvent::Reached(i));
+                self.advance(now_ns);
+                if self.finished() {
+                    emit(FollowEvent::Finished);
+                }
+                continue;
+            }
+            if d < self.best_m - self.params.progress_m || self.best_m.is_infinite() {
+                self.best_m = d;
+                self.best_at_ns = now_ns;
+            }
+            let stalled_s = now_ns.saturating_sub(self.best_at_ns) as f64 * 1e-9;
+            if stalled_s >= self.params.skip_after_s && !last {
+                let shelf_m = if self.waypoints[i].kind == WaypointKind::Capture {
+                    self.point(i - 1).dist(p)
+                } else {
+                    0.0
+                };
+                self.skipped_m += shelf_m;
+                self.skipped += 1;
+                emit(FollowEvent::Skipped { index: i, shelf_m });
+                self.advance(now_ns);
+                continue;
+            }
+            break;
+        }
+    }
+
+    fn advance(&mut self, now_ns: u64) {
+        self.next += 1;
+        self.best_m = f64::INFINITY;
+        self.best_at_ns = now_ns;
+    }
+
+    /// Whether `here` lies beyond the line through waypoint `i` perpendicular to its leg.
+    fn beyond(&self, i: usize, here: Point2) -> bool {
+        let (a, b) = (self.point(i - 1), self.point(i));
+        let dir = b - a;
+        dir.norm() > 1e-9 && (here - b).dot(dir) >= 0.0
+    }
+
+    /// The steering target: `lookahead_m` along the path from the robot's projection onto the
+    /// current leg. `None` once finished.
+    pub fn carrot(&self, pose: Pose2) -> Option<Point2> {
+        if self.finished() {
+            return None;
+        }
+        let here = pose.position();
+        let (a, b) = (self.point(self.next - 1), self.point(self.next));
+        let ab = b - a;
+        let len2 = ab.dot(ab);
+        let t = if len2 > 1e-12 {
+            ((here - a).dot(ab) / len2).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let mut from = a.lerp(b, t);
+        let mut to_go = self.params.lookahead_m;
+        let mut k = self.next;
+        loop {
+            let target = self.point(k);
+            let d = from.dist(target);
+            if d >= to_go {
+                return Some(from.lerp(target, to_go / d));
+            }
+            to_go -= d;
+            from = target;
+            k += 1;
+            if k >= self.waypoints.len() {
+                return Some(from);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(n: usize, kind: WaypointKind) -> Vec<Waypoint> {
+        (0..n)
+            .map(|i| Waypoint {
+                x: 0.3 * i as f64,
+                y: 0.0,
+                theta: 0.0,
+                kind: if i == 0 { WaypointKind::Transit } else { kind },
+                segment: None,
+            })
+            .collect()
+    }
+
+    const SEC: u64 = 1_000_000_000;
+
+    #[test]
+    fn reaches_in_order_and_finishes() {
+        let mut f = Follower::new(line(5, WaypointKind::Capture), FollowParams::default(), 0);
+        let mut events = Vec::new();
+        for k in 0..=120 {
+            let x = 0.01 * k as f64;
+            f.update(Pose2::new(x, 0.0, 0.0), k * SEC / 10, |e| events.push(e));
+        }
+        let reached: Vec<usize> = events
+            .iter()
+            .filter_map(|e| match e {
+                FollowEvent::Reached(i) => Some(*i),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(reached, vec![1, 2, 3, 4]);
+        assert_eq!(events.last(), Some(&FollowEvent::Finished));
+        assert!(f.finished());
+        assert_eq!(f.carrot(Pose2::new(1.2, 0.0, 0.0)), None);
+    }
+
+    #[test]
+    fn passing_beside_a_waypoint_counts() {
+        let mut f = Follower::new(line(4, WaypointKind::Capture), FollowParams::default(), 0);
+        let mut events = Vec::new();
+        // A detour 0.5 m to the side, past waypoint 1 and 2.
+        f.update(Pose2::new(0.65, 0.5, 0.0), SEC, |e| events.push(e));
+        assert_eq!(
+            events,
+            vec![FollowEvent::Reached(1), FollowEvent::Reached(2)]
+        );
+        assert_eq!(f.next_index(), 3);
+    }
+
+    #[test]
+    fn a_waypoint_without_progress_is_skipped_with_its_shelf_length() {
+        let params = FollowParams::default();
+        let mut f = Follower::new(line(4, WaypointKind::Capture), params, 0);
+        let mut events = Vec::new();
+        let stuck = Pose2::new(-1.0, 0.0, 0.0);
+        let mut t = 0;
+        while t <= (params.skip_after_s as u64 + 1) * SEC {
+            f.update(stuck, t, |e| events.push(e));
+            t += SEC / 4;
+        }
+        assert_eq!(
+            events.first(),
+            Some(&FollowEvent::Skipped {
+                index: 1,
+                shelf_m: 0.3
+            })
+        );
+        let (m, n) = f.skipped();
+        assert!((m - 0.3).abs() < 1e-9 && n == 1);
+        // Progress resets the timer: moving toward waypoint 2 keeps it.
+        let before = f.next_index();
+        for k in 0..100 {
+            let x = -1.0 + 0.01 * k as f64;
+            f.update(Pose2::new(x, 0.0, 0.0), t + k * SEC / 2, |_| {});
+        }
+        assert_eq!(f.next_index(), before);
+    }
+
+    #[test]
+    fn carrot_runs_ahead_along_the_path_and_around_corners() {
+        let mut wps = line(3, WaypointKind::Capture);
+        wps.push(Waypoint {
+            x: 0.6,
+            y: 0.3,
+            theta: 0.0,
+            kind: WaypointKind::Capture,
+            segment: None,
+        });
+        let f = Follower::new(wps, FollowParams::default(), 0);
+        // On the first leg, 0.1 m off to the side: carrot 0.5 m ahead of the projection.
+        let c = f.carrot(Pose2::new(0.1, 0.1, 0.0)).unwrap();
+        assert!((c.x - 0.6).abs() < 1e-9 && c.y.abs() < 1e-9, "{c:?}");
+        // Near the corner the carrot turns it.
+        let c = f.carrot(Pose2::new(0.25, 0.0, 0.0)).unwrap();
+        assert!((c.x - 0.6).abs() < 1e-9 && (c.y - 0.15).abs() < 1e-9, "{c:?}");
+    }
+}

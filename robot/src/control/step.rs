@@ -1,0 +1,343 @@
+//! One control cycle as a deterministic function of (state, inputs, clock reading, seeded RNG):
+//! odometry in, localization, tour following, obstacle avoidance, wheel speeds out. The live loop,
+//! the in-process simulation and log replay all call [`Controller::step`], so a run can be
+//! reproduced exactly from its inputs.
+//!
+//! After construction a cycle allocates nothing: the scan points, the odometry history and the
+//! event list live in buffers sized once.
+
+use super::follow::{FollowEvent, FollowParams, Follower, Leg};
+use crate::devices::odometry::{Odometry, WheelGeometry};
+use crate::devices::{EncoderCounts, WheelSpeeds};
+use crate::laser::LaserScan;
+use crate::localize::{Amcl, AmclError, AmclParams};
+use crate::navigate::avoid::{Hl, HlParams, ShelfSide, Twist};
+use shared::geometry::{wrap_angle, Point2, Pose2};
+use shared::map::OccupancyGrid;
+use shared::tour::Tour;
+
+/// Every cycle's knobs; the defaults are the robot's.
+#[derive(Debug, Clone)]
+pub struct ControlConfig {
+    /// Loop period: 25 ms, the UTM-30LX's scan period.
+    pub period_ns: u64,
+    /// Older scan or odometry than this stops the robot: it would be driving blind.
+    pub scan_stale_ns: u64,
+    pub odom_stale_ns: u64,
+    /// Nominal wheel geometry (configuration), for odometry and wheel commands.
+    pub wheels: WheelGeometry,
+    /// The laser in the base frame.
+    pub laser_pose: Pose2,
+    pub follow: FollowParams,
+    pub hl: HlParams,
+    pub amcl: AmclParams,
+    /// Standard deviations of the initial pose at the dock (x, y in metres, yaw in radians).
+    pub init_sigma: [f64; 3],
+    /// Localization counts as lost beyond these standard deviations.
+    pub lost_sigma_m: f64,
+    pub lost_sigma_rad: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        let laser_pose = Pose2::new(0.20, 0.0, 0.0);
+        Self {
+            period_ns: 25_000_000,
+            scan_stale_ns: 200_000_000,
+            odom_stale_ns: 150_000_000,
+            wheels: NOMINAL_WHEELS,
+            laser_pose,
+            follow: FollowParams::default(),
+            hl: HlParams::default(),
+            amcl: AmclParams {
+                laser_pose,
+                ..AmclParams::default()
+            },
+            init_sigma: [0.05, 0.05, 2f64.to_radians()],
+            lost_sigma_m: 0.5,
+            lost_sigma_rad: 20f64.to_radians(),
+        }
+    }
+}
+
+/// The platform's wheels as configured: 6" wheels, 0.42 m track, 4096-count encoders after the
+/// gearbox (our assumption for the reference robot; a real unit calibrates its own).
+pub const NOMINAL_WHEELS: WheelGeometry = WheelGeometry {
+    wheel_radius_m: 0.0762,
+    wheel_base_m: 0.42,
+    counts_per_rev: 4096.0,
+};
+
+/// What one cycle sees. `scan` is present only in the cycle after a new scan arrived.
+#[derive(Debug, Clone, Copy)]
+pub struct CycleInput<'a> {
+    pub now_ns: u64,
+    pub scan: Option<&'a LaserScan>,
+    /// The encoders, read this cycle, with the time of the reading.
+    pub encoders: Option<(u64, EncoderCounts)>,
+    /// A device reported a failure it could not recover from within its own retries.
+    pub device_fault: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    StaleScan,
+    StaleOdometry,
+    DeviceFault,
+    LocalizationLost,
+    Obstacle,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Driving,
+    Stopped(StopReason),
+    Finished,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Event {
+    Waypoint(FollowEvent),
+    Stopped(StopReason),
+    Resumed,
+}
+
+/// At most this many events per cycle (a cycle passes a handful of waypoints at most).
+pub const MAX_EVENTS: usize = 16;
+
+#[derive(Debug, Clone)]
+pub struct CycleOutput {
+    pub wheels: WheelSpeeds,
+    pub twist: Twist,
+    /// Base pose in the map frame, propagated by odometry since the last filter update.
+    pub pose: Pose2,
+    pub cov: [[f64; 3]; 3],
+    pub mode: Mode,
+    pub localization_updated: bool,
+    pub events: heapless::Vec<Event, MAX_EVENTS>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ControlError {
+    #[error("localization: {0}")]
+    Localization(#[from] AmclError),
+    #[error("the tour has no waypoints")]
+    EmptyTour,
+}
+
+/// Odometry poses of the last cycles, to read the pose at a scan's time.
+const ODOM_HISTORY: usize = 16;
+
+pub struct Controller {
+    config: ControlConfig,
+    amcl: Amcl,
+    hl: Hl,
+    follower: Follower,
+    odometry: Odometry,
+    history: heapless::Deque<(u64, Pose2), ODOM_HISTORY>,
+    last_scan_ns: Option<u64>,
+    last_odom_ns: Option<u64>,
+    last_step_ns: u64,
+    twist: Twist,
+    mode: Mode,
+    laser_points: Vec<Point2>,
+    obstacles: Vec<Point2>,
+}
+
+impl Controller {
+    /// A controller at the tour's dock, localization initialised there.
+    pub fn new(
+        map: &OccupancyGrid,
+        tour: &Tour,
+        config: ControlConfig,
+        seed: u64,
+        now_ns: u64,
+    ) -> Result<Self, ControlError> {
+        if tour.waypoints.is_empty() {
+            return Err(ControlError::EmptyTour);
+        }
+        let mut amcl = Amcl::new(map, config.amcl.clone(), seed)?;
+        let [sx, sy, st] = config.init_sigma;
+        amcl.init_pose(
+            tour.dock,
+            [
+                [sx * sx, 0.0, 0.0],
+                [0.0, sy * sy, 0.0],
+                [0.0, 0.0, st * st],
+            ],
+        );
+        // A UTM-30LX scan has 1081 beams; room for a longer one too.
+        let capacity = 1441;
+        Ok(Self {
+            hl: Hl::new(config.hl.clone()),
+            follower: Follower::new(tour.waypoints.clone(), config.follow, now_ns),
+            odometry: Odometry::new(config.wheels),
+            config,
+            amcl,
+            history: heapless::Deque::new(),
+            last_scan_ns: None,
+            last_odom_ns: None,
+            last_step_ns: now_ns,
+            twist: Twist::default(),
+            mode: Mode::Driving,
+            laser_points: Vec::with_capacity(capacity),
+            obstacles: Vec::with_capacity(capacity),
+        })
+    }
+
+    pub fn config(&self) -> &ControlConfig {
+        &self.config
+    }
+
+    pub fn follower(&self) -> &Follower {
+        &self.follower
+    }
+
+    pub fn amcl(&self) -> &Amcl {
+        &self.amcl
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// The wheel-odometry pose (odometry frame), for logs that record raw odometry.
+    pub fn odometry_pose(&self) -> Pose2 {
+        self.odometry.pose()
+    }
+
+    /// One cycle.
+    pub fn step(&mut self, input: &CycleInput) -> CycleOutput {
+        let now = input.now_ns;
+        let dt = (now.saturating_sub(self.last_step_ns) as f64 * 1e-9).max(1e-4);
+        self.last_step_ns = now;
+        let mut events = heapless::Vec::new();
+
+        if let Some((stamp, counts)) = input.encoders {
+            self.odometry.update(counts);
+            if self.history.is_full() {
+                self.history.pop_front();
+            }
+            // Cannot fail: one slot was just freed.
+            let _ = self.history.push_back((stamp, self.odometry.pose()));
+            self.last_odom_ns = Some(stamp);
+        }
+        let odom_now = self.odometry.pose();
+
+        let mut localization_updated = false;
+        if let Some(scan) = input.scan {
+            self.last_scan_ns = Some(scan.stamp_ns);
+            let odom_at_scan = self.odom_at(scan.stamp_ns).unwrap_or(odom_now);
+            localization_updated = self.amcl.update(odom_at_scan, scan);
+            scan.points_into(&mut self.laser_points);
+            self.obstacles.clear();
+            let mount = self.config.laser_pose;
+            self.obstacles
+                .extend(self.laser_points.iter().map(|&p| mount.transform_point(p)));
+        }
+        let estimate = self.amcl.estimate();
+        let pose = self.amcl.predict(odom_now);
+
+        if self.mode != Mode::Finished {
+            self.follower.update(pose, now, |e| {
+                let _ = events.push(Event::Waypoint(e));
+            });
+        }
+
+        let (mode, twist) = if self.follower.finished() {
+            (Mode::Finished, Twist::default())
+        } else if let Some(reason) = self.safety_stop(input, &estimate.cov) {
+            (Mode::Stopped(reason), Twist::default())
+        } else {
+            self.avoid(pose, dt)
+        };
+        if mode != self.mode {
+            match (self.mode, mode) {
+                (_, Mode::Stopped(r)) => {
+                    let _ = events.push(Event::Stopped(r));
+                }
+                (Mode::Stopped(_), Mode::Driving) => {
+                    let _ = events.push(Event::Resumed);
+                }
+                _ => {}
+            }
+            self.mode = mode;
+        }
+        self.twist = twist;
+        CycleOutput {
+            wheels: self.wheel_speeds(twist),
+            twist,
+            pose,
+            cov: estimate.cov,
+            mode,
+            localization_updated,
+            events,
+        }
+    }
+
+    fn safety_stop(&self, input: &CycleInput, cov: &[[f64; 3]; 3]) -> Option<StopReason> {
+        let now = input.now_ns;
+        let stale = |last: Option<u64>, bound: u64| last.is_none_or(|t| now.saturating_sub(t) > bound);
+        if input.device_fault {
+            Some(StopReason::DeviceFault)
+        } else if stale(self.last_odom_ns, self.config.odom_stale_ns) {
+            Some(StopReason::StaleOdometry)
+        } else if stale(self.last_scan_ns, self.config.scan_stale_ns) {
+            Some(StopReason::StaleScan)
+        } else if cov[0][0].max(cov[1][1]).sqrt() > self.config.lost_sigma_m
+            || cov[2][2].sqrt() > self.config.lost_sigma_rad
+        {
+            Some(StopReason::LocalizationLost)
+        } else {
+            None
+        }
+    }
+
+    fn avoid(&mut self, pose: Pose2, dt: f64) -> (Mode, Twist) {
+        let Some(carrot) = self.follower.carrot(pose) else {
+            return (Mode::Finished, Twist::default());
+        };
+        let target = pose.inverse().transform_point(carrot);
+        let side = match self.follower.leg() {
+            Leg::Capture => ShelfSide::Right,
+            Leg::Transit => ShelfSide::None,
+        };
+        let out = self.hl.step(&self.obstacles, target, self.twist, dt, side);
+        if out.stop {
+            (Mode::Stopped(StopReason::Obstacle), out.cmd)
+        } else {
+            (Mode::Driving, out.cmd)
+        }
+    }
+
+    fn wheel_speeds(&self, t: Twist) -> WheelSpeeds {
+        let half = 0.5 * self.config.wheels.wheel_base_m * t.w_radps;
+        WheelSpeeds {
+            left_mps: t.v_mps - half,
+            right_mps: t.v_mps + half,
+        }
+    }
+
+    /// The odometry pose at `t_ns`, interpolated between the readings around it.
+    fn odom_at(&self, t_ns: u64) -> Option<Pose2> {
+        let mut before: Option<(u64, Pose2)> = None;
+        for &(t, p) in self.history.iter() {
+            if t >= t_ns {
+                return Some(match before {
+                    Some((t0, p0)) if t > t0 => {
+                        let k = (t_ns - t0) as f64 / (t - t0) as f64;
+                        Pose2::new(
+                            p0.x + k * (p.x - p0.x),
+                            p0.y + k * (p.y - p0.y),
+                            wrap_angle(p0.theta + k * wrap_angle(p.theta - p0.theta)),
+                        )
+                    }
+                    _ => p,
+                });
+            }
+            before = Some((t, p));
+        }
+        before.map(|(_, p)| p)
+    }
+}
