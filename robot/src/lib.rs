@@ -3,5 +3,6 @@
 
 pub mod cmd;
 pub mod devices;
+pub mod navigate;
 pub mod plan;
 pub mod synth;

@@ -1,0 +1,564 @@
+//! Reactive obstacle avoidance after Guzzi et al., "Human-friendly robot navigation in dynamic
+//! environments", ICRA 2013 (the "HL", human-like, behaviour of the navground project): among the
+//! headings in the field of view, take the one along which the robot, driving until the first
+//! (inflated) obstacle, would come nearest to the target; drive along it at a speed that leaves a
+//! fixed time to collision.
+//!
+//! Everything is in the robot frame (x forward, y left), so the current heading is 0. The scan is
+//! consumed point by point: each point, inflated to a disc of radius `robot_radius + margin`,
+//! shortens only the headings within `±asin(R/d)` of its bearing, which keeps one step at
+//! O(points × headings touched) instead of O(points × headings).
+//!
+//! Naming: `tau_s` here is the time-to-collision constant (navground names it `eta`); `eta_s`
+//! is the relaxation time of the turn toward the chosen heading.
+
+use core::f64::consts::PI;
+use shared::geometry::Point2;
+
+/// Tuning of [`Hl`]. Non-finite or out-of-range values are replaced by the defaults in
+/// [`Hl::new`], so a bad configuration cannot make the controller misbehave.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HlParams {
+    /// Radius of the disc that covers the footprint.
+    pub robot_radius_m: f64,
+    /// Clearance kept on top of the radius: obstacles are inflated by `radius + margin`.
+    pub safety_margin_m: f64,
+    /// How far along each heading obstacles are looked for.
+    pub horizon_m: f64,
+    /// Candidate headings lie within ± this of the current heading (clamped to π).
+    pub fov_half_rad: f64,
+    /// Number of candidate headings spread evenly over the field of view (at least 2).
+    pub headings: usize,
+    /// Time to collision kept while driving: `v = min(v_max, free / tau)`.
+    pub tau_s: f64,
+    /// Relaxation time of the turn: `w = heading_error / eta`.
+    pub eta_s: f64,
+    /// Cruise speed of the tour.
+    pub max_speed_mps: f64,
+    pub max_angular_radps: f64,
+    /// Limits both speeding up and braking, except for the emergency stop.
+    pub max_accel_mps2: f64,
+    pub max_angular_accel_radps2: f64,
+    /// A raw scan point closer than this in front of the robot stops it at once.
+    pub stop_distance_m: f64,
+    /// Preference for passing an obstacle on the shelf side, as the margin in cos(detour angle)
+    /// by which the other side must be better to win; 0 disables it.
+    pub shelf_bias: f64,
+}
+
+impl Default for HlParams {
+    /// Reasons for the values: the robot disc and margin match the Scarab platform (paper III-B)
+    /// with 10 cm to spare; 4 m covers a shelf aisle's length of interest at tour speed (8 s
+    /// ahead). `tau = 1 s` with `a = 0.5 m/s²` keeps `v ≤ 2·a·tau`, so the `free/tau` speed profile
+    /// never asks for more braking than the limit. `eta = 0.5 s` turns a 45° error at the 1.5 rad/s
+    /// limit. `shelf_bias = 0.1` lets the shelf side win unless the far side needs a clearly
+    /// smaller detour (e.g. 30° on the shelf side still beats 17° on the far side).
+    fn default() -> Self {
+        Self {
+            robot_radius_m: 0.30,
+            safety_margin_m: 0.10,
+            horizon_m: 4.0,
+            fov_half_rad: 100f64.to_radians(),
+            headings: 181,
+            tau_s: 1.0,
+            eta_s: 0.5,
+            max_speed_mps: 0.5,
+            max_angular_radps: 1.5,
+            max_accel_mps2: 0.5,
+            max_angular_accel_radps2: 3.0,
+            stop_distance_m: 0.35,
+            shelf_bias: 0.1,
+        }
+    }
+}
+
+impl HlParams {
+    /// Replaces every value that would break the geometry (non-finite, negative, zero where a
+    /// division or a disc needs it) by its default.
+    fn sanitized(self) -> Self {
+        let d = Self::default();
+        let positive = |v: f64, def: f64| if v.is_finite() && v > 0.0 { v } else { def };
+        let non_negative = |v: f64, def: f64| if v.is_finite() && v >= 0.0 { v } else { def };
+        Self {
+            robot_radius_m: positive(self.robot_radius_m, d.robot_radius_m),
+            safety_margin_m: non_negative(self.safety_margin_m, d.safety_margin_m),
+            horizon_m: positive(self.horizon_m, d.horizon_m),
+            fov_half_rad: positive(self.fov_half_rad, d.fov_half_rad).min(PI),
+            headings: self.headings.max(2),
+            tau_s: positive(self.tau_s, d.tau_s),
+            eta_s: positive(self.eta_s, d.eta_s),
+            max_speed_mps: non_negative(self.max_speed_mps, d.max_speed_mps),
+            max_angular_radps: non_negative(self.max_angular_radps, d.max_angular_radps),
+            max_accel_mps2: non_negative(self.max_accel_mps2, d.max_accel_mps2),
+            max_angular_accel_radps2: non_negative(
+                self.max_angular_accel_radps2,
+                d.max_angular_accel_radps2,
+            ),
+            stop_distance_m: non_negative(self.stop_distance_m, d.stop_distance_m),
+            shelf_bias: non_negative(self.shelf_bias, d.shelf_bias),
+        }
+    }
+}
+
+/// A differential-drive command.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Twist {
+    pub v_mps: f64,
+    pub w_radps: f64,
+}
+
+/// Which side the shelf being photographed is on, relative to the direction of travel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ShelfSide {
+    None,
+    Left,
+    Right,
+}
+
+/// One step's decision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AvoidOutput {
+    /// The command after the acceleration limits.
+    pub cmd: Twist,
+    /// The chosen heading in the robot frame (the target bearing when nothing makes progress).
+    pub heading_rad: f64,
+    /// Free distance along the chosen heading, up to the horizon.
+    pub free_m: f64,
+    /// No heading brings the robot nearer the target, or the stop distance is violated.
+    pub blocked: bool,
+    /// The emergency stop fired: a raw scan point is within the stop distance in front.
+    pub stop: bool,
+}
+
+/// The HL controller. Holds no state between steps other than its buffers, so the same inputs
+/// always give the same output.
+#[derive(Clone, Debug)]
+pub struct Hl {
+    params: HlParams,
+    /// Candidate headings, ascending from `-fov_half` to `+fov_half`.
+    angles: Vec<f64>,
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+    /// Free distance along each candidate heading, from the last step.
+    free: Vec<f64>,
+    step_rad: f64,
+}
+
+/// Relative slack below which a cost counts as no progress (rounding of `D² + f² − 2Df·cos`).
+const PROGRESS_EPS: f64 = 1e-9;
+/// Targets nearer than this count as reached.
+const REACHED_M: f64 = 1e-6;
+
+impl Hl {
+    pub fn new(params: HlParams) -> Self {
+        let params = params.sanitized();
+        let n = params.headings;
+        let step_rad = 2.0 * params.fov_half_rad / (n - 1) as f64;
+        let angles: Vec<f64> = (0..n)
+            .map(|i| -params.fov_half_rad + i as f64 * step_rad)
+            .collect();
+        let cos = angles.iter().map(|a| a.cos()).collect();
+        let sin = angles.iter().map(|a| a.sin()).collect();
+        Self {
+            params,
+            angles,
+            cos,
+            sin,
+            free: vec![params.horizon_m; n],
+            step_rad,
+        }
+    }
+
+    /// The parameters in use (after sanitising).
+    pub fn params(&self) -> &HlParams {
+        &self.params
+    }
+
+    /// The candidate headings (robot frame), ascending.
+    pub fn headings(&self) -> &[f64] {
+        &self.angles
+    }
+
+    /// Free distance along each of [`Hl::headings`] as computed by the last [`Hl::step`], for
+    /// logging and display.
+    pub fn free_distances(&self) -> &[f64] {
+        &self.free
+    }
+
+    /// obstacles: scan points in the ROBOT frame (x forward, y left), metres, any count (typically
+    /// ≤ 1081); non-finite points are ignored. target: the point to head for, robot frame.
+    /// current: the robot's current twist (for acceleration limits). dt: seconds since the
+    /// previous command (non-finite or negative counts as 0, which holds the current twist).
+    /// side: which side to prefer when an obstacle forces a detour.
+    pub fn step(
+        &mut self,
+        obstacles: &[Point2],
+        target: Point2,
+        current: Twist,
+        dt: f64,
+        side: ShelfSide,
+    ) -> AvoidOutput {
+        let p = self.params;
+        let inflated = p.robot_radius_m + p.safety_margin_m;
+        let inflated2 = inflated * inflated;
+        let reach_limit = p.horizon_m + inflated;
+        let target_ok = target.x.is_finite() && target.y.is_finite();
+        let target_dist = if target_ok { target.norm() } else { 0.0 };
+        let target_bearing = if target_ok {
+            target.y.atan2(target.x)
+        } else {
+            0.0
+        };
+        let (s0, c0) = target_bearing.sin_cos();
+
+        self.free.fill(p.horizon_m);
+        let mut free_toward_target = p.horizon_m;
+        let mut nearest = f64::INFINITY;
+        let mut stop = false;
+        for &q in obstacles {
+            if !(q.x.is_finite() && q.y.is_finite()) {
+                continue;
+            }
+            let d2 = q.x * q.x + q.y * q.y;
+            if d2 > reach_limit * reach_limit {
+                continue;
+            }
+            let d = d2.sqrt();
+            nearest = nearest.min(d);
+            if d < p.stop_distance_m && q.x > 0.0 && q.y.abs() < p.robot_radius_m {
+                stop = true;
+            }
+            free_toward_target = free_toward_target.min(free_along(q, d2, inflated2, c0, s0));
+            let bearing = q.y.atan2(q.x);
+            let half = if d > inflated {
+                (inflated / d).asin()
+            } else {
+                PI / 2.0
+            };
+            self.shorten(q, d2, inflated2, bearing - half, bearing + half);
+            if bearing - half < -PI {
+                self.shorten(q, d2, inflated2, bearing - half + 2.0 * PI, PI);
+            }
+            if bearing + half > PI {
+                self.shorten(q, d2, inflated2, -PI, bearing + half - 2.0 * PI);
+            }
+        }
+
+        let (heading, free_m, blocked) = if target_dist < REACHED_M {
+            (0.0, self.free_at_zero(), false)
+        } else {
+            self.choose(
+                target_dist,
+                target_bearing,
+                c0,
+                s0,
+                free_toward_target,
+                side,
+            )
+        };
+
+        let (v_des, w_des) = if blocked || target_dist < REACHED_M {
+            // Blocked: face the target and wait (a disc turning in place sweeps nothing new).
+            let w = if target_dist < REACHED_M {
+                0.0
+            } else {
+                heading / p.eta_s
+            };
+            (0.0, w.clamp(-p.max_angular_radps, p.max_angular_radps))
+        } else {
+            (
+                p.max_speed_mps.min(free_m / p.tau_s) * heading.cos().max(0.0),
+                (heading / p.eta_s).clamp(-p.max_angular_radps, p.max_angular_radps),
+            )
+        };
+
+        let dt = if dt.is_finite() && dt > 0.0 { dt } else { 0.0 };
+        let cur_v = if current.v_mps.is_finite() {
+            current.v_mps
+        } else {
+            0.0
+        };
+        let cur_w = if current.w_radps.is_finite() {
+            current.w_radps
+        } else {
+            0.0
+        };
+        let dv = p.max_accel_mps2 * dt;
+        let dw = p.max_angular_accel_radps2 * dt;
+        let mut cmd = Twist {
+            v_mps: v_des.clamp(cur_v - dv, cur_v + dv),
+            w_radps: w_des.clamp(cur_w - dw, cur_w + dw),
+        };
+        if stop {
+            // Braking at the acceleration limit would cover metres at tour speed; the obstacle is
+            // centimetres away, so the stop bypasses the limit.
+            cmd.v_mps = 0.0;
+            // The footprint is a disc, so turning in place sweeps nothing new unless the scan
+            // already touches it.
+            if nearest < p.robot_radius_m {
+                cmd.w_radps = 0.0;
+            }
+        }
+        AvoidOutput {
+            cmd,
+            heading_rad: heading,
+            free_m,
+            blocked: blocked || stop || !target_ok,
+            stop,
+        }
+    }
+
+    /// Lowers the free distance of the candidate headings between `lo` and `hi` (radians) for
+    /// the inflated point `q`. The index range is widened by one on each side so rounding in the
+    /// bearing cannot skip a heading; the exact test in [`free_along`] decides.
+    fn shorten(&mut self, q: Point2, d2: f64, inflated2: f64, lo: f64, hi: f64) {
+        let fov = self.params.fov_half_rad;
+        let last = (self.angles.len() - 1) as f64;
+        let first = ((lo + fov) / self.step_rad).ceil() - 1.0;
+        let end = ((hi + fov) / self.step_rad).floor() + 1.0;
+        if end < 0.0 || first > last {
+            return;
+        }
+        let first = first.clamp(0.0, last) as usize;
+        let end = end.clamp(0.0, last) as usize;
+        for i in first..=end {
+            let f = free_along(q, d2, inflated2, self.cos[i], self.sin[i]);
+            if f < self.free[i] {
+                self.free[i] = f;
+            }
+        }
+    }
+
+    /// Free distance along the candidate nearest straight ahead (only reported).
+    fn free_at_zero(&self) -> f64 {
+        let i =
+            ((self.params.fov_half_rad / self.step_rad).round() as usize).min(self.free.len() - 1);
+        self.free[i]
+    }
+
+    /// The HL choice: minimise the distance² from the reachable point to the target. Returns
+    /// (heading, free distance along it, blocked).
+    fn choose(
+        &self,
+        target_dist: f64,
+        target_bearing: f64,
+        c0: f64,
+        s0: f64,
+        free_toward_target: f64,
+        side: ShelfSide,
+    ) -> (f64, f64, bool) {
+        let p = &self.params;
+        // Beyond a kilometre only the bearing matters; the cap keeps D² finite.
+        let d = target_dist.min(1e3);
+        let reach = d.min(p.horizon_m);
+        let cost = |f: f64, cos_err: f64| {
+            let f = f.min(d);
+            d * d + f * f - 2.0 * d * f * cos_err
+        };
+        // The bias only applies when something sits between the robot and the target, so it
+        // cannot bend the path in free space.
+        let deflected = free_toward_target < reach * (1.0 - PROGRESS_EPS);
+        let sign = match side {
+            ShelfSide::None => 0.0,
+            ShelfSide::Left => 1.0,
+            ShelfSide::Right => -1.0,
+        };
+        let penalty = if deflected {
+            p.shelf_bias * 2.0 * d * reach
+        } else {
+            0.0
+        };
+
+        // The exact target bearing is a candidate too, so an unobstructed target is tracked
+        // exactly rather than to the nearest grid heading; it is tried first and wins ties.
+        let mut best = (f64::INFINITY, target_bearing, free_toward_target);
+        if target_bearing.abs() <= p.fov_half_rad {
+            best.0 = cost(free_toward_target, 1.0);
+        }
+        for i in 0..self.angles.len() {
+            let a = self.angles[i];
+            let cos_err = c0 * self.cos[i] + s0 * self.sin[i];
+            let mut c = cost(self.free[i], cos_err);
+            if sign * (a - target_bearing) < 0.0 {
+                c += penalty;
+            }
+            if c < best.0 {
+                best = (c, a, self.free[i]);
+            }
+        }
+        // Progress is judged on the geometric cost alone: the bias may reorder headings but
+        // must not invent progress.
+        let geometric = cost(best.2, (best.1 - target_bearing).cos());
+        if geometric < d * d * (1.0 - PROGRESS_EPS) && best.2 > 0.0 {
+            (best.1, best.2, false)
+        } else {
+            (target_bearing, free_toward_target, true)
+        }
+    }
+}
+
+/// Distance the robot centre can travel along the unit direction (c, s) before entering the disc
+/// of radius √inflated2 around `q`; infinite if it never does. Inside the disc, directions that
+/// move away from `q` stay free and the others are blocked at once.
+fn free_along(q: Point2, d2: f64, inflated2: f64, c: f64, s: f64) -> f64 {
+    let along = q.x * c + q.y * s;
+    if d2 <= inflated2 {
+        return if along > 0.0 { 0.0 } else { f64::INFINITY };
+    }
+    if along <= 0.0 {
+        return f64::INFINITY;
+    }
+    let across = q.y * c - q.x * s;
+    let disc = inflated2 - across * across;
+    if disc < 0.0 {
+        f64::INFINITY
+    } else {
+        along - disc.sqrt()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hl() -> Hl {
+        Hl::new(HlParams::default())
+    }
+
+    /// Brute force: smallest positive root of |t·u − q| = R along every heading.
+    fn naive_free(h: &Hl, pts: &[Point2]) -> Vec<f64> {
+        let r = h.params.robot_radius_m + h.params.safety_margin_m;
+        h.angles
+            .iter()
+            .map(|a| {
+                let (s, c) = a.sin_cos();
+                let mut best = h.params.horizon_m;
+                for q in pts {
+                    let inside = q.norm() <= r;
+                    let b = q.x * c + q.y * s;
+                    let disc = b * b - (q.x * q.x + q.y * q.y - r * r);
+                    let t = if inside {
+                        if b > 0.0 {
+                            0.0
+                        } else {
+                            f64::INFINITY
+                        }
+                    } else if disc >= 0.0 && b > 0.0 {
+                        b - disc.sqrt()
+                    } else {
+                        f64::INFINITY
+                    };
+                    best = best.min(t);
+                }
+                best
+            })
+            .collect()
+    }
+
+    #[test]
+    fn polar_free_distance_matches_brute_force() {
+        let mut h = hl();
+        // A deterministic spread of points, some inside the inflated disc, some behind, some
+        // beyond the horizon, some across the ±π seam.
+        let pts: Vec<Point2> = (0..400)
+            .map(|k| {
+                let a = -PI + (k as f64 * 2.399_963) % (2.0 * PI);
+                let d = 0.2 + (k as f64 * 0.618_034) % 5.0;
+                Point2::new(d * a.cos(), d * a.sin())
+            })
+            .collect();
+        let naive = naive_free(&h, &pts);
+        h.step(
+            &pts,
+            Point2::new(3.0, 0.0),
+            Twist::default(),
+            0.025,
+            ShelfSide::None,
+        );
+        let blocked_somewhere = h.free.iter().filter(|f| **f < 4.0).count();
+        assert!(blocked_somewhere > 50, "{blocked_somewhere}");
+        for (i, (a, b)) in h.free.iter().zip(&naive).enumerate() {
+            assert!((a - b).abs() < 1e-9, "heading {i}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn wide_fov_wraps_across_the_seam() {
+        let mut h = Hl::new(HlParams {
+            fov_half_rad: PI,
+            headings: 361,
+            ..HlParams::default()
+        });
+        let pts = [Point2::new(-1.0, 0.05), Point2::new(-1.2, -0.05)];
+        let naive = naive_free(&h, &pts);
+        h.step(
+            &pts,
+            Point2::new(2.0, 0.0),
+            Twist::default(),
+            0.025,
+            ShelfSide::None,
+        );
+        assert!(h.free[0] < 1.0 && h.free[360] < 1.0);
+        for (a, b) in h.free.iter().zip(&naive) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn unobstructed_target_is_tracked_exactly() {
+        let mut h = hl();
+        let t = Point2::new(4.0, 1.3);
+        let out = h.step(&[], t, Twist::default(), 0.025, ShelfSide::Right);
+        assert_eq!(out.heading_rad, t.y.atan2(t.x));
+        assert!(!out.blocked && !out.stop);
+    }
+
+    #[test]
+    fn bad_inputs_do_not_move_the_robot() {
+        let mut h = Hl::new(HlParams {
+            horizon_m: f64::NAN,
+            tau_s: -1.0,
+            headings: 0,
+            ..HlParams::default()
+        });
+        assert_eq!(h.params().horizon_m, 4.0);
+        assert_eq!(h.params().headings, 2);
+        let pts = [Point2::new(f64::NAN, 1.0), Point2::new(1.0, f64::INFINITY)];
+        let out = h.step(
+            &pts,
+            Point2::new(f64::NAN, 0.0),
+            Twist::default(),
+            0.025,
+            ShelfSide::None,
+        );
+        assert_eq!(out.cmd, Twist::default());
+        assert!(out.blocked);
+        let out = h.step(
+            &pts,
+            Point2::new(2.0, 0.0),
+            Twist::default(),
+            f64::NAN,
+            ShelfSide::None,
+        );
+        assert_eq!(out.cmd, Twist::default());
+        assert!(!out.blocked);
+    }
+
+    #[test]
+    fn obstacle_inside_the_disc_leaves_only_headings_away_from_it() {
+        let mut h = hl();
+        // 0.3 m ahead-left: inside the 0.4 m inflated disc.
+        let q = Point2::new(0.25, 0.17);
+        h.step(
+            &[q],
+            Point2::new(3.0, 0.0),
+            Twist::default(),
+            0.0,
+            ShelfSide::None,
+        );
+        for (a, f) in h.angles.iter().zip(&h.free) {
+            let toward = q.x * a.cos() + q.y * a.sin() > 0.0;
+            assert_eq!(*f == 0.0, toward, "heading {a}");
+        }
+    }
+}
