@@ -141,11 +141,18 @@ pub struct Hl {
     sin: Vec<f64>,
     /// Free distance along each candidate heading, from the last step.
     free: Vec<f64>,
+    /// Cost of each candidate heading, from the last step.
+    costs: Vec<f64>,
     step_rad: f64,
 }
 
 /// Relative slack below which a cost counts as no progress (rounding of `D² + f² − 2Df·cos`).
 const PROGRESS_EPS: f64 = 1e-9;
+/// Reachable points this close in distance to the target count as equally good.
+const TIE_M: f64 = 0.005;
+/// A best heading that brings the robot less than this nearer the target counts as blocked, so
+/// the robot stops and says so rather than creeping ever slower toward an obstacle.
+const MIN_PROGRESS_M: f64 = 0.01;
 /// Targets nearer than this count as reached.
 const REACHED_M: f64 = 1e-6;
 
@@ -165,6 +172,7 @@ impl Hl {
             cos,
             sin,
             free: vec![params.horizon_m; n],
+            costs: vec![0.0; n],
             step_rad,
         }
     }
@@ -190,6 +198,9 @@ impl Hl {
     /// current: the robot's current twist (for acceleration limits). dt: seconds since the
     /// previous command (non-finite or negative counts as 0, which holds the current twist).
     /// side: which side to prefer when an obstacle forces a detour.
+    ///
+    /// The speed depends on the free distance, not on the target distance, so the robot does
+    /// not slow down for a waypoint: the caller advances to the next one (or stops at the last).
     pub fn step(
         &mut self,
         obstacles: &[Point2],
@@ -339,7 +350,7 @@ impl Hl {
     /// The HL choice: minimise the distance² from the reachable point to the target. Returns
     /// (heading, free distance along it, blocked).
     fn choose(
-        &self,
+        &mut self,
         target_dist: f64,
         target_bearing: f64,
         c0: f64,
@@ -370,27 +381,45 @@ impl Hl {
         };
 
         // The exact target bearing is a candidate too, so an unobstructed target is tracked
-        // exactly rather than to the nearest grid heading; it is tried first and wins ties.
-        let mut best = (f64::INFINITY, target_bearing, free_toward_target);
-        if target_bearing.abs() <= p.fov_half_rad {
-            best.0 = cost(free_toward_target, 1.0);
-        }
+        // exactly rather than to the nearest grid heading.
+        let target_cost = if target_bearing.abs() <= p.fov_half_rad {
+            cost(free_toward_target, 1.0)
+        } else {
+            f64::INFINITY
+        };
+        let mut best_cost = target_cost;
         for i in 0..self.angles.len() {
-            let a = self.angles[i];
             let cos_err = c0 * self.cos[i] + s0 * self.sin[i];
             let mut c = cost(self.free[i], cos_err);
-            if sign * (a - target_bearing) < 0.0 {
+            if sign * (self.angles[i] - target_bearing) < 0.0 {
                 c += penalty;
             }
-            if c < best.0 {
-                best = (c, a, self.free[i]);
+            self.costs[i] = c;
+            best_cost = best_cost.min(c);
+        }
+        // Reachable points within TIE_M of the best (in distance to the target) are equally good;
+        // of those take the heading nearest the target bearing. Without this, the millimetre
+        // scallops of the inflated scan decide, and near a wall (where every heading reaches
+        // about the same point) the robot would swing around while creeping.
+        let limit = best_cost + TIE_M * (2.0 * best_cost.max(0.0).sqrt() + TIE_M);
+        let mut pick = (target_bearing, free_toward_target, f64::NEG_INFINITY);
+        if target_cost <= limit {
+            pick.2 = 1.0;
+        }
+        for i in 0..self.angles.len() {
+            if self.costs[i] <= limit {
+                // Clamped so a grid heading on the target bearing cannot beat it by rounding.
+                let cos_err = (c0 * self.cos[i] + s0 * self.sin[i]).min(1.0);
+                if cos_err > pick.2 {
+                    pick = (self.angles[i], self.free[i], cos_err);
+                }
             }
         }
         // Progress is judged on the geometric cost alone: the bias may reorder headings but
         // must not invent progress.
-        let geometric = cost(best.2, (best.1 - target_bearing).cos());
-        if geometric < d * d * (1.0 - PROGRESS_EPS) && best.2 > 0.0 {
-            (best.1, best.2, false)
+        let progress = d - cost(pick.1, pick.2).max(0.0).sqrt();
+        if progress >= MIN_PROGRESS_M.min(0.5 * d) {
+            (pick.0, pick.1, false)
         } else {
             (target_bearing, free_toward_target, true)
         }
