@@ -5,5 +5,7 @@ pub mod cmd;
 pub mod control;
 pub mod devices;
 pub mod laser;
+pub mod localize;
+pub mod navigate;
 pub mod plan;
 pub mod synth;
