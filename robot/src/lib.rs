@@ -4,5 +4,6 @@
 pub mod cmd;
 pub mod devices;
 pub mod laser;
+pub mod localize;
 pub mod plan;
 pub mod synth;

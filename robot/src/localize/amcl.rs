@@ -1,0 +1,598 @@
+//! The particle filter: motion update, likelihood-field weighting, KLD-sized low-variance
+//! resampling and Augmented MCL recovery, on structure-of-arrays particle buffers allocated
+//! once for `max_particles`, so an update allocates nothing.
+
+use super::field::LikelihoodField;
+use super::kld::{required_particles, BinCounter};
+use super::motion::{standard_normals, OdometryMotion};
+use super::{AmclError, AmclParams, BeamCombination, PoseEstimate};
+use crate::laser::LaserScan;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use shared::geometry::{wrap_angle, Point2, Pose2};
+use shared::map::{Cell, OccupancyGrid};
+use std::f64::consts::PI;
+
+/// Most particles a filter may be asked for: far beyond what one core can update at 40 Hz.
+const MAX_PARTICLES_LIMIT: usize = 1_000_000;
+
+/// Adaptive Monte Carlo localization on one map.
+#[derive(Debug, Clone)]
+pub struct Amcl {
+    params: AmclParams,
+    field: LikelihoodField,
+    /// Free map cells (row-major indices) and the grid's geometry, for uniform particles.
+    free_cells: Vec<u32>,
+    grid_width: usize,
+    grid_res: f64,
+    grid_origin: Pose2,
+    rng: ChaCha8Rng,
+    /// The particles: `n` live entries of each buffer; weights normalised to sum 1.
+    n: usize,
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    ths: Vec<f64>,
+    ws: Vec<f64>,
+    /// Scratch of the same capacity: resampling target, per-particle scores, noise.
+    next_xs: Vec<f64>,
+    next_ys: Vec<f64>,
+    next_ths: Vec<f64>,
+    scores: Vec<f64>,
+    normals: Vec<f64>,
+    /// This scan's beam endpoints in the base frame, in field cells.
+    beam_x: Vec<f32>,
+    beam_y: Vec<f32>,
+    bins: BinCounter,
+    /// Odometry at the last filter update; `None` until the first after an initialisation.
+    last_odom: Option<Pose2>,
+    updates_since_resample: u32,
+    w_slow: f64,
+    w_fast: f64,
+    quality: f64,
+    estimate: PoseEstimate,
+}
+
+impl Amcl {
+    /// A filter on `map`. Until told where it is ([`Self::init_pose`]), it knows nothing, so it
+    /// starts as after [`Self::init_global`].
+    pub fn new(map: &OccupancyGrid, params: AmclParams, seed: u64) -> Result<Self, AmclError> {
+        check(&params)?;
+        let field = LikelihoodField::new(map, &params)?;
+        let free_cells: Vec<u32> = map
+            .cells()
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c == Cell::Free)
+            .map(|(i, _)| u32::try_from(i).map_err(|_| AmclError::MapTooLarge(map.cells().len())))
+            .collect::<Result<_, _>>()?;
+        if free_cells.is_empty() {
+            return Err(AmclError::NoFreeSpace);
+        }
+        let cap = params.max_particles;
+        let beams = params.laser_max_beams;
+        let mut amcl = Self {
+            field,
+            free_cells,
+            grid_width: map.width(),
+            grid_res: map.resolution(),
+            grid_origin: map.origin(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            n: 0,
+            xs: vec![0.0; cap],
+            ys: vec![0.0; cap],
+            ths: vec![0.0; cap],
+            ws: vec![0.0; cap],
+            next_xs: vec![0.0; cap],
+            next_ys: vec![0.0; cap],
+            next_ths: vec![0.0; cap],
+            scores: vec![0.0; cap],
+            normals: vec![0.0; 3 * cap + 1],
+            beam_x: Vec::with_capacity(beams),
+            beam_y: Vec::with_capacity(beams),
+            bins: BinCounter::new(cap),
+            last_odom: None,
+            updates_since_resample: 0,
+            w_slow: 0.0,
+            w_fast: 0.0,
+            quality: 0.0,
+            estimate: PoseEstimate {
+                pose: Pose2::default(),
+                cov: [[0.0; 3]; 3],
+                particles: 0,
+            },
+            params,
+        };
+        amcl.init_global();
+        Ok(amcl)
+    }
+
+    /// Restarts from a Gaussian belief: `max_particles` drawn around `mean` with covariance `cov`
+    /// (x, y, yaw). A covariance that is not positive definite falls back to its diagonal.
+    pub fn init_pose(&mut self, mean: Pose2, cov: [[f64; 3]; 3]) {
+        let l = cholesky(&cov);
+        let n = self.params.max_particles;
+        let mut z = [0.0; 4];
+        for i in 0..n {
+            standard_normals(&mut self.rng, &mut z);
+            let d = [
+                l[0][0] * z[0],
+                l[1][0] * z[0] + l[1][1] * z[1],
+                l[2][0] * z[0] + l[2][1] * z[1] + l[2][2] * z[2],
+            ];
+            self.xs[i] = mean.x + d[0];
+            self.ys[i] = mean.y + d[1];
+            self.ths[i] = wrap_angle(mean.theta + d[2]);
+        }
+        self.restart(n);
+    }
+
+    /// Global localization: `max_particles` spread uniformly over the map's free cells, any
+    /// heading.
+    pub fn init_global(&mut self) {
+        let n = self.params.max_particles;
+        for i in 0..n {
+            let p = self.random_pose();
+            (self.xs[i], self.ys[i], self.ths[i]) = (p.x, p.y, p.theta);
+        }
+        self.restart(n);
+    }
+
+    /// Feed one scan with the odometry-frame pose of the base at the scan's time. Applies the
+    /// motion model, the gating, the sensor update, resampling and recovery. Returns true when
+    /// the filter actually updated (gating passed). The first scan after an initialisation
+    /// always updates (with no motion).
+    pub fn update(&mut self, odom: Pose2, scan: &LaserScan) -> bool {
+        match self.last_odom {
+            None => {}
+            Some(last) => {
+                let step = last.inverse().compose(odom);
+                let moved = step.x.hypot(step.y) >= self.params.update_min_d
+                    || step.theta.abs() >= self.params.update_min_a;
+                if !moved {
+                    return false;
+                }
+                self.apply_motion(&OdometryMotion::between(last, odom));
+            }
+        }
+        self.last_odom = Some(odom);
+        let beams = self.prepare_beams(scan);
+        if beams > 0 {
+            self.weigh(beams);
+        }
+        self.estimate = self.weighted_estimate();
+        if beams > 0 {
+            self.updates_since_resample += 1;
+            if self.updates_since_resample >= self.params.resample_interval {
+                self.updates_since_resample = 0;
+                self.resample();
+            }
+        }
+        true
+    }
+
+    /// The estimate at the last update.
+    pub fn estimate(&self) -> PoseEstimate {
+        self.estimate
+    }
+
+    /// The last estimate carried forward by the odometry from the last update to `odom`.
+    pub fn predict(&self, odom: Pose2) -> Pose2 {
+        match self.last_odom {
+            Some(last) => self.estimate.pose.compose(last.inverse().compose(odom)),
+            None => self.estimate.pose,
+        }
+    }
+
+    /// The particles with their normalised weights.
+    pub fn particles(&self) -> impl Iterator<Item = (Pose2, f64)> + '_ {
+        (0..self.n).map(|i| (Pose2::new(self.xs[i], self.ys[i], self.ths[i]), self.ws[i]))
+    }
+
+    /// How well the last scan fitted the map where the particles are: the per-beam likelihood
+    /// (a density in 1/m), averaged over beams and particles. For [`BeamCombination::LogProduct`]
+    /// it is the geometric mean over beams, `exp(Σ_i w_i · mean_j ln p_ij)`; for
+    /// [`BeamCombination::SumOfCubes`] the root mean cube, `(Σ_i w_i · mean_j p_ij³)^(1/3)`,
+    /// with `w_i` the weights before the scan. A scan that fits the map perfectly scores
+    /// near z_hit / (σ_hit·√(2π)); a robot lost in a featureless map near z_rand /
+    /// laser_max_range. 0 before the first update with a usable scan.
+    pub fn last_quality(&self) -> f64 {
+        self.quality
+    }
+
+    fn restart(&mut self, n: usize) {
+        self.n = n;
+        let w = 1.0 / n as f64;
+        self.ws[..n].iter_mut().for_each(|x| *x = w);
+        self.last_odom = None;
+        self.updates_since_resample = 0;
+        self.w_slow = 0.0;
+        self.w_fast = 0.0;
+        self.quality = 0.0;
+        self.estimate = self.weighted_estimate();
+    }
+
+    /// A pose uniformly over the free cells, any heading.
+    fn random_pose(&mut self) -> Pose2 {
+        let k = self.rng.random_range(0..self.free_cells.len());
+        let cell = self.free_cells[k] as usize;
+        let (cx, cy) = (cell % self.grid_width, cell / self.grid_width);
+        let local = Point2::new(
+            (cx as f64 + self.rng.random::<f64>()) * self.grid_res,
+            (cy as f64 + self.rng.random::<f64>()) * self.grid_res,
+        );
+        let p = self.grid_origin.transform_point(local);
+        Pose2::new(
+            p.x,
+            p.y,
+            wrap_angle(PI * (2.0 * self.rng.random::<f64>() - 1.0)),
+        )
+    }
+
+    fn apply_motion(&mut self, m: &OdometryMotion) {
+        let sd = m.std_devs(&self.params.alpha);
+        let n = self.n;
+        standard_normals(&mut self.rng, &mut self.normals[..3 * n]);
+        for i in 0..n {
+            let z = &self.normals[3 * i..3 * i + 3];
+            let p = m.apply(
+                Pose2::new(self.xs[i], self.ys[i], self.ths[i]),
+                [sd[0] * z[0], sd[1] * z[1], sd[2] * z[2]],
+            );
+            (self.xs[i], self.ys[i], self.ths[i]) = (p.x, p.y, p.theta);
+        }
+    }
+
+    /// Picks up to `laser_max_beams` valid returns, evenly spread over the valid ones, and puts
+    /// their endpoints in the base frame (field cells). Returns how many.
+    fn prepare_beams(&mut self, scan: &LaserScan) -> usize {
+        let max_range = scan.range_max_m.min(self.params.laser_max_range);
+        let valid = |r: f32| r.is_finite() && r > 0.0 && f64::from(r) < max_range;
+        let total = scan.ranges.iter().filter(|&&r| valid(r)).count();
+        self.beam_x.clear();
+        self.beam_y.clear();
+        let want = self.params.laser_max_beams.min(total);
+        if want == 0 {
+            return 0;
+        }
+        let laser = self.params.laser_pose;
+        let s = self.field.inv_res();
+        let mut k = 0;
+        let mut next = 0;
+        for (seen, (i, &r)) in scan
+            .ranges
+            .iter()
+            .enumerate()
+            .filter(|(_, &r)| valid(r))
+            .enumerate()
+        {
+            if seen != next {
+                continue;
+            }
+            let r = f64::from(r);
+            let (sa, ca) = scan.angle(i).sin_cos();
+            let e = laser.transform_point(Point2::new(r * ca, r * sa));
+            self.beam_x.push((e.x * s) as f32);
+            self.beam_y.push((e.y * s) as f32);
+            k += 1;
+            if k == want {
+                break;
+            }
+            next = if want == 1 {
+                total
+            } else {
+                k * (total - 1) / (want - 1)
+            };
+        }
+        self.beam_x.len()
+    }
+
+    /// The sensor update: scores every particle, reweights, updates the quality figure and the
+    /// recovery averages.
+    fn weigh(&mut self, beams: usize) {
+        let n = self.n;
+        for i in 0..n {
+            let (gx, gy, c, s) = self.field.place(self.xs[i], self.ys[i], self.ths[i]);
+            let q = self.field.score(gx, gy, c, s, &self.beam_x, &self.beam_y);
+            self.scores[i] = self.field.decode(q, beams);
+        }
+        let per_beam = 1.0 / beams as f64;
+        let prior_mean: f64 = (0..n).map(|i| self.ws[i] * self.scores[i]).sum::<f64>() * per_beam;
+        match self.params.beam_combination {
+            BeamCombination::LogProduct => {
+                self.quality = prior_mean.exp();
+                let mut best = f64::NEG_INFINITY;
+                for i in 0..n {
+                    let lw = self.ws[i].ln() + self.scores[i];
+                    self.scores[i] = lw;
+                    best = best.max(lw);
+                }
+                for i in 0..n {
+                    self.ws[i] = (self.scores[i] - best).exp();
+                }
+            }
+            BeamCombination::SumOfCubes => {
+                self.quality = prior_mean.max(0.0).cbrt();
+                for i in 0..n {
+                    self.ws[i] *= self.scores[i];
+                }
+            }
+        }
+        let total: f64 = self.ws[..n].iter().sum();
+        if total > 0.0 && total.is_finite() {
+            self.ws[..n].iter_mut().for_each(|w| *w /= total);
+        } else {
+            let w = 1.0 / n as f64;
+            self.ws[..n].iter_mut().for_each(|x| *x = w);
+        }
+        let (slow, fast) = (
+            self.params.recovery_alpha_slow,
+            self.params.recovery_alpha_fast,
+        );
+        if self.w_slow == 0.0 {
+            self.w_slow = self.quality;
+            self.w_fast = self.quality;
+        } else {
+            self.w_slow += slow * (self.quality - self.w_slow);
+            self.w_fast += fast * (self.quality - self.w_fast);
+        }
+    }
+
+    /// Low-variance resampling to the KLD-sampling count, with Augmented MCL's share of
+    /// uniformly drawn particles.
+    fn resample(&mut self) {
+        let n = self.n;
+        let p = &self.params;
+        // KLD: the bins a full-size low-variance draw would occupy; an actual draw of fewer
+        // particles occupies at most as many, so the count is never too low.
+        self.bins.clear();
+        systematic(&self.ws[..n], p.max_particles, self.rng.random(), |i| {
+            self.bins.insert(self.xs[i], self.ys[i], self.ths[i])
+        });
+        let needed = required_particles(self.bins.count(), p.kld_err, p.kld_z).ceil();
+        let total = (needed as usize).clamp(p.min_particles, p.max_particles);
+        let inject = if p.recovery_alpha_slow > 0.0 && p.recovery_alpha_fast > 0.0 {
+            (1.0 - self.w_fast / self.w_slow).max(0.0)
+        } else {
+            0.0
+        };
+        let random =
+            ((inject * total as f64 + self.rng.random::<f64>()).floor() as usize).min(total);
+        let kept = total - random;
+        let mut k = 0;
+        let (xs, ys, ths) = (&self.xs, &self.ys, &self.ths);
+        let (nx, ny, nt) = (&mut self.next_xs, &mut self.next_ys, &mut self.next_ths);
+        systematic(&self.ws[..n], kept, self.rng.random(), |i| {
+            (nx[k], ny[k], nt[k]) = (xs[i], ys[i], ths[i]);
+            k += 1;
+        });
+        for j in kept..total {
+            let q = self.random_pose();
+            (self.next_xs[j], self.next_ys[j], self.next_ths[j]) = (q.x, q.y, q.theta);
+        }
+        std::mem::swap(&mut self.xs, &mut self.next_xs);
+        std::mem::swap(&mut self.ys, &mut self.next_ys);
+        std::mem::swap(&mut self.ths, &mut self.next_ths);
+        self.n = total;
+        let w = 1.0 / total as f64;
+        self.ws[..total].iter_mut().for_each(|x| *x = w);
+    }
+
+    /// Weighted mean (circular for yaw) and covariance of the particles.
+    fn weighted_estimate(&self) -> PoseEstimate {
+        let n = self.n;
+        let (mut mx, mut my, mut mc, mut ms) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..n {
+            let w = self.ws[i];
+            mx += w * self.xs[i];
+            my += w * self.ys[i];
+            mc += w * self.ths[i].cos();
+            ms += w * self.ths[i].sin();
+        }
+        let yaw = ms.atan2(mc);
+        let mut cov = [[0.0; 3]; 3];
+        for i in 0..n {
+            let w = self.ws[i];
+            let d = [
+                self.xs[i] - mx,
+                self.ys[i] - my,
+                wrap_angle(self.ths[i] - yaw),
+            ];
+            for (r, row) in cov.iter_mut().enumerate() {
+                for (c, v) in row.iter_mut().enumerate() {
+                    *v += w * d[r] * d[c];
+                }
+            }
+        }
+        PoseEstimate {
+            pose: Pose2::new(mx, my, yaw),
+            cov,
+            particles: n,
+        }
+    }
+}
+
+/// Low-variance (systematic) resampling, Thrun table 4.4: `m` draws at the points
+/// `(u + j) / m` of the weights' cumulative sum, `u` in [0, 1); calls `pick` with each drawn
+/// index in order. Weights must sum to 1.
+fn systematic(ws: &[f64], m: usize, u: f64, mut pick: impl FnMut(usize)) {
+    if m == 0 || ws.is_empty() {
+        return;
+    }
+    let step = 1.0 / m as f64;
+    let mut target = u * step;
+    let mut cum = ws[0];
+    let mut i = 0;
+    for _ in 0..m {
+        while target > cum && i + 1 < ws.len() {
+            i += 1;
+            cum += ws[i];
+        }
+        pick(i);
+        target += step;
+    }
+}
+
+/// Lower Cholesky factor of a 3×3 covariance; the square roots of the (clamped) diagonal when it
+/// is not positive definite.
+fn cholesky(c: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut l = [[0.0; 3]; 3];
+    let mut ok = true;
+    for i in 0..3 {
+        for j in 0..=i {
+            let s: f64 = (0..j).map(|k| l[i][k] * l[j][k]).sum();
+            if i == j {
+                let d = c[i][i] - s;
+                if !(d > 0.0 && d.is_finite()) {
+                    ok = false;
+                }
+                l[i][j] = d.max(0.0).sqrt();
+            } else {
+                l[i][j] = if l[j][j] > 0.0 {
+                    (c[i][j] - s) / l[j][j]
+                } else {
+                    0.0
+                };
+            }
+        }
+    }
+    if ok && l.iter().flatten().all(|v| v.is_finite()) {
+        return l;
+    }
+    let mut d = [[0.0; 3]; 3];
+    for i in 0..3 {
+        let v = c[i][i];
+        d[i][i] = if v.is_finite() {
+            v.max(0.0).sqrt()
+        } else {
+            0.0
+        };
+    }
+    d
+}
+
+fn check(p: &AmclParams) -> Result<(), AmclError> {
+    let bad = |name: &'static str, msg: &str| {
+        Err(AmclError::BadParameter {
+            name,
+            msg: msg.to_string(),
+        })
+    };
+    let positive = |v: f64| v.is_finite() && v > 0.0;
+    let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+    if p.min_particles == 0 {
+        return bad("min_particles", "must be at least 1");
+    }
+    if p.max_particles < p.min_particles || p.max_particles > MAX_PARTICLES_LIMIT {
+        return bad(
+            "max_particles",
+            &format!("must be between min_particles and {MAX_PARTICLES_LIMIT}"),
+        );
+    }
+    if !positive(p.kld_err) {
+        return bad("kld_err", "must be a positive number");
+    }
+    if !p.kld_z.is_finite() {
+        return bad("kld_z", "must be a number");
+    }
+    if !p.alpha.iter().all(|&a| non_negative(a)) {
+        return bad("alpha", "must be non-negative numbers");
+    }
+    if p.laser_max_beams == 0 {
+        return bad("laser_max_beams", "must be at least 1");
+    }
+    if !positive(p.z_hit) || !positive(p.z_rand) {
+        return bad("z_hit/z_rand", "must be positive numbers");
+    }
+    for (name, v) in [
+        ("sigma_hit", p.sigma_hit),
+        ("laser_max_range", p.laser_max_range),
+        ("likelihood_max_dist", p.likelihood_max_dist),
+    ] {
+        if !positive(v) {
+            return bad(name, "must be a positive number");
+        }
+    }
+    if !non_negative(p.update_min_d) || !non_negative(p.update_min_a) {
+        return bad("update_min_d/update_min_a", "must be non-negative numbers");
+    }
+    if p.resample_interval == 0 {
+        return bad("resample_interval", "must be at least 1");
+    }
+    for (name, v) in [
+        ("recovery_alpha_slow", p.recovery_alpha_slow),
+        ("recovery_alpha_fast", p.recovery_alpha_fast),
+    ] {
+        if !(non_negative(v) && v <= 1.0) {
+            return bad(name, "must be in [0, 1]");
+        }
+    }
+    let lp = p.laser_pose;
+    if !(lp.x.is_finite() && lp.y.is_finite() && lp.theta.is_finite()) {
+        return bad("laser_pose", "must be finite");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn systematic_draws_in_proportion() {
+        let ws = [0.5, 0.0, 0.25, 0.25];
+        let mut counts = [0; 4];
+        systematic(&ws, 8, 0.3, |i| counts[i] += 1);
+        assert_eq!(counts, [4, 0, 2, 2]);
+        let mut order = Vec::new();
+        systematic(&ws, 3, 0.99, |i| order.push(i));
+        assert_eq!(order, vec![0, 2, 3]);
+    }
+
+    #[test]
+    fn cholesky_factors_and_falls_back() {
+        let c = [[4.0, 2.0, 0.0], [2.0, 5.0, 1.0], [0.0, 1.0, 2.0]];
+        let l = cholesky(&c);
+        for i in 0..3 {
+            for j in 0..3 {
+                let v: f64 = (0..3).map(|k| l[i][k] * l[j][k]).sum();
+                assert!((v - c[i][j]).abs() < 1e-12);
+            }
+        }
+        let bad = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 4.0]];
+        let l = cholesky(&bad);
+        assert_eq!(l, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused() {
+        let map = OccupancyGrid::new(20, 20, 0.05, Pose2::default(), Cell::Free);
+        for p in [
+            AmclParams {
+                min_particles: 0,
+                ..AmclParams::default()
+            },
+            AmclParams {
+                max_particles: 10,
+                ..AmclParams::default()
+            },
+            AmclParams {
+                sigma_hit: f64::NAN,
+                ..AmclParams::default()
+            },
+            AmclParams {
+                alpha: [0.1, -0.1, 0.0, 0.0],
+                ..AmclParams::default()
+            },
+        ] {
+            assert!(matches!(
+                Amcl::new(&map, p, 0),
+                Err(AmclError::BadParameter { .. })
+            ));
+        }
+        let walls = OccupancyGrid::new(20, 20, 0.05, Pose2::default(), Cell::Occupied);
+        assert_eq!(
+            Amcl::new(&walls, AmclParams::default(), 0).err(),
+            Some(AmclError::NoFreeSpace)
+        );
+    }
+}

@@ -1,0 +1,182 @@
+//! The odometry motion model for a differential drive (Thrun et al., *Probabilistic Robotics*,
+//! table 5.6, `sample_motion_model_odometry`): the odometry step between two updates is read as
+//! rotate–translate–rotate, and each part is perturbed by a zero-mean Gaussian whose *variance*
+//! grows with the squared motion, σ = √(α·motion²) summed over the parts that cause it.
+//!
+//! ROS1 amcl's "diff" model mixes this up: it takes √(α·δ²) for the rotations but α·δ for parts
+//! of the translation (its "diff-corrected" model fixes only some terms), so its alphas are not
+//! comparable across terms. Here every term is a variance, as in the book.
+
+use rand::Rng;
+use shared::geometry::{wrap_angle, Pose2};
+use std::f64::consts::PI;
+
+/// Below this translation (m) the direction of travel is noise: the step is a pure rotation
+/// (ROS amcl uses the same 1 cm).
+const MIN_TRANS_FOR_HEADING_M: f64 = 0.01;
+
+/// One odometry step as rotate (rot1), translate (trans), rotate (rot2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryMotion {
+    pub rot1: f64,
+    pub trans: f64,
+    pub rot2: f64,
+}
+
+impl OdometryMotion {
+    /// The step from odometry pose `prev` to `cur`.
+    pub fn between(prev: Pose2, cur: Pose2) -> Self {
+        let (dx, dy) = (cur.x - prev.x, cur.y - prev.y);
+        let trans = dx.hypot(dy);
+        let rot1 = if trans < MIN_TRANS_FOR_HEADING_M {
+            0.0
+        } else {
+            wrap_angle(dy.atan2(dx) - prev.theta)
+        };
+        let rot2 = wrap_angle(cur.theta - prev.theta - rot1);
+        Self { rot1, trans, rot2 }
+    }
+
+    /// Standard deviations of the rot1, trans and rot2 noise for `alpha = [a1, a2, a3, a4]`.
+    ///
+    /// A rotation near ±π is driving backwards, not turning around: its noise counts the
+    /// distance from the nearer of 0 and π (as ROS amcl does).
+    pub fn std_devs(&self, alpha: &[f64; 4]) -> [f64; 3] {
+        let turn = |r: f64| {
+            let r = wrap_angle(r).abs();
+            r.min(PI - r)
+        };
+        let (r1, r2, t) = (turn(self.rot1), turn(self.rot2), self.trans);
+        let [a1, a2, a3, a4] = *alpha;
+        [
+            (a1 * r1 * r1 + a2 * t * t).max(0.0).sqrt(),
+            (a3 * t * t + a4 * (r1 * r1 + r2 * r2)).max(0.0).sqrt(),
+            (a1 * r2 * r2 + a2 * t * t).max(0.0).sqrt(),
+        ]
+    }
+
+    /// `pose` moved by this step with the given perturbations of rot1, trans and rot2.
+    pub fn apply(&self, pose: Pose2, noise: [f64; 3]) -> Pose2 {
+        let rot1 = self.rot1 + noise[0];
+        let trans = self.trans + noise[1];
+        let rot2 = self.rot2 + noise[2];
+        let (s, c) = (pose.theta + rot1).sin_cos();
+        Pose2::new(
+            pose.x + trans * c,
+            pose.y + trans * s,
+            wrap_angle(pose.theta + rot1 + rot2),
+        )
+    }
+
+    /// One sample of the pose after this step from `pose`.
+    pub fn sample<R: Rng>(&self, pose: Pose2, alpha: &[f64; 4], rng: &mut R) -> Pose2 {
+        let sd = self.std_devs(alpha);
+        let mut n = [0.0; 4];
+        standard_normals(rng, &mut n);
+        self.apply(pose, [sd[0] * n[0], sd[1] * n[1], sd[2] * n[2]])
+    }
+}
+
+/// Fills `out` with independent standard normal samples (Marsaglia's polar method: two per
+/// accepted pair, no trigonometry).
+pub fn standard_normals<R: Rng>(rng: &mut R, out: &mut [f64]) {
+    let mut i = 0;
+    while i < out.len() {
+        let u = 2.0 * rng.random::<f64>() - 1.0;
+        let v = 2.0 * rng.random::<f64>() - 1.0;
+        let s = u * u + v * v;
+        if s >= 1.0 || s == 0.0 {
+            continue;
+        }
+        let m = (-2.0 * s.ln() / s).sqrt();
+        out[i] = u * m;
+        if i + 1 < out.len() {
+            out[i + 1] = v * m;
+        }
+        i += 2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn sample_std(v: &[f64]) -> f64 {
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+    }
+
+    #[test]
+    fn normals_are_standard() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut v = vec![0.0; 200_001];
+        standard_normals(&mut rng, &mut v);
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        assert!(m.abs() < 0.01, "{m}");
+        assert!((sample_std(&v) - 1.0).abs() < 0.01);
+        let within = v.iter().filter(|x| x.abs() < 1.0).count() as f64 / v.len() as f64;
+        assert!((within - 0.6827).abs() < 0.005, "{within}");
+    }
+
+    #[test]
+    fn decomposition_round_trips() {
+        let a = Pose2::new(1.0, 2.0, 0.3);
+        for b in [
+            Pose2::new(1.5, 2.4, 1.0),
+            Pose2::new(0.2, 1.0, -2.8),
+            Pose2::new(1.0, 2.0, 3.0),
+        ] {
+            let m = OdometryMotion::between(a, b);
+            let back = m.apply(a, [0.0; 3]);
+            assert!((back.x - b.x).abs() < 1e-12 && (back.y - b.y).abs() < 1e-12);
+            assert!(wrap_angle(back.theta - b.theta).abs() < 1e-12);
+        }
+        // Pure rotation: no heading from a zero translation.
+        let m = OdometryMotion::between(a, Pose2::new(1.0, 2.0, 0.8));
+        assert_eq!(m.rot1, 0.0);
+        assert!((m.rot2 - 0.5).abs() < 1e-12);
+    }
+
+    /// The sampled rot1, trans and rot2 have the analytic standard deviations. With α = 0.1 a
+    /// variance read as a standard deviation (ROS1's mix-up) would be off by a factor √10.
+    #[test]
+    fn sample_statistics_match_the_analytic_std_devs() {
+        let alpha = [0.1, 0.05, 0.02, 0.03];
+        let start = Pose2::new(0.0, 0.0, 0.0);
+        let end = Pose2::new(0.8, 0.6, 1.2);
+        let m = OdometryMotion::between(start, end);
+        let want = m.std_devs(&alpha);
+        let (r1, t, r2) = (m.rot1, m.trans, m.rot2);
+        assert!((want[0] - (0.1 * r1 * r1 + 0.05 * t * t).sqrt()).abs() < 1e-12);
+        assert!((want[1] - (0.02 * t * t + 0.03 * (r1 * r1 + r2 * r2)).sqrt()).abs() < 1e-12);
+        assert!((want[2] - (0.1 * r2 * r2 + 0.05 * t * t).sqrt()).abs() < 1e-12);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let n = 100_000;
+        let (mut e1, mut et, mut e2) = (Vec::new(), Vec::new(), Vec::new());
+        for _ in 0..n {
+            let p = m.sample(start, &alpha, &mut rng);
+            // Recover the noisy parts from the sampled end pose (start at the origin, yaw 0).
+            let rot1 = p.y.atan2(p.x);
+            e1.push(wrap_angle(rot1 - r1));
+            et.push(p.x.hypot(p.y) - t);
+            e2.push(wrap_angle(p.theta - rot1 - r2));
+        }
+        for (got, want, what) in [
+            (sample_std(&e1), want[0], "rot1"),
+            (sample_std(&et), want[1], "trans"),
+            (sample_std(&e2), want[2], "rot2"),
+        ] {
+            assert!((got / want - 1.0).abs() < 0.02, "{what}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn backwards_driving_is_not_a_half_turn() {
+        let m = OdometryMotion::between(Pose2::new(0.0, 0.0, 0.0), Pose2::new(-0.5, 0.0, 0.0));
+        assert!((m.rot1.abs() - PI).abs() < 1e-12);
+        let sd = m.std_devs(&[1.0, 0.0, 0.0, 0.0]);
+        assert!(sd[0] < 1e-9 && sd[2] < 1e-9, "{sd:?}");
+    }
+}
