@@ -1,0 +1,212 @@
+//! The control step in a closed loop with a minimal world: ideal wheels, scans ray-cast from
+//! the map. Checks that it drives a tour to the end, stops safely on stale inputs and device
+//! faults, and is a deterministic function of its inputs.
+
+use robot::control::follow::FollowEvent;
+use robot::control::step::{
+    ControlConfig, Controller, CycleInput, CycleOutput, Event, Mode, StopReason,
+};
+use robot::devices::EncoderCounts;
+use robot::laser::LaserScan;
+use shared::geometry::{Point2, Pose2};
+use shared::map::{Cell, OccupancyGrid};
+use shared::raycast::{cast, occupied};
+use shared::tour::{SegmentMode, Tour, Waypoint, WaypointKind, TOUR_FORMAT_VERSION};
+
+const PERIOD: u64 = 25_000_000;
+
+/// A 10 m × 6 m room with a 1 m × 2 m block in the middle-top, so the scans have structure.
+fn room() -> OccupancyGrid {
+    let (w, h) = (200i64, 120i64);
+    let mut g = OccupancyGrid::new(w as usize, h as usize, 0.05, Pose2::default(), Cell::Free);
+    for x in 0..w {
+        for y in 0..h {
+            let wall = x < 2 || y < 2 || x >= w - 2 || y >= h - 2;
+            let block = (90..110).contains(&x) && (80..120).contains(&y);
+            let post = (30..34).contains(&x) && (20..24).contains(&y);
+            if wall || block || post {
+                g.set(x, y, Cell::Occupied);
+            }
+        }
+    }
+    g
+}
+
+/// Out along y = 2.5 to x = 8, and back along y = 1.5 (capture waypoints on the way out).
+fn tour() -> Tour {
+    let mut waypoints = Vec::new();
+    let mut push = |x: f64, y: f64, kind| {
+        waypoints.push(Waypoint {
+            x,
+            y,
+            theta: 0.0,
+            kind,
+            segment: None,
+        })
+    };
+    for i in 0..=20 {
+        push(
+            1.5 + 0.3 * f64::from(i),
+            2.5,
+            if i == 0 {
+                WaypointKind::Transit
+            } else {
+                WaypointKind::Capture
+            },
+        );
+    }
+    for i in 0..=20 {
+        push(7.5 - 0.3 * f64::from(i), 1.5, WaypointKind::Transit);
+    }
+    push(1.5, 2.5, WaypointKind::Transit);
+    Tour {
+        version: TOUR_FORMAT_VERSION,
+        map: "room".into(),
+        mode: SegmentMode::Line,
+        dock: Pose2::new(1.5, 2.5, 0.0),
+        offset_m: 0.61,
+        spacing_m: 0.3,
+        robot_radius_m: 0.25,
+        segments: vec![],
+        connections: vec![],
+        waypoints,
+        shelf_length_m: 6.0,
+        connection_length_m: 7.0,
+        total_length_m: 13.0,
+    }
+}
+
+/// Ideal differential drive with encoders, and a 1081-beam laser at (0.2, 0) on the base.
+struct World {
+    pose: Pose2,
+    counts: [f64; 2],
+    grid: OccupancyGrid,
+}
+
+impl World {
+    fn step(&mut self, cfg: &ControlConfig, out: &CycleOutput, dt: f64) {
+        let (l, r) = (out.wheels.left_mps * dt, out.wheels.right_mps * dt);
+        let ds = 0.5 * (l + r);
+        let dth = (r - l) / cfg.wheels.wheel_base_m;
+        self.pose = self
+            .pose
+            .compose(Pose2::new(ds * (0.5 * dth).cos(), ds * (0.5 * dth).sin(), dth));
+        let k = cfg.wheels.metres_per_count();
+        self.counts[0] += l / k;
+        self.counts[1] += r / k;
+    }
+
+    fn encoders(&self) -> EncoderCounts {
+        EncoderCounts {
+            left: self.counts[0].round() as i64 as u32,
+            right: self.counts[1].round() as i64 as u32,
+        }
+    }
+
+    fn scan(&self, cfg: &ControlConfig, stamp_ns: u64, out: &mut LaserScan) {
+        let laser = self.pose.compose(cfg.laser_pose);
+        out.stamp_ns = stamp_ns;
+        out.angle_increment_rad = std::f64::consts::TAU / 1440.0;
+        out.angle_min_rad = -540.0 * out.angle_increment_rad;
+        out.range_max_m = 30.0;
+        out.ranges.clear();
+        for i in 0..1081 {
+            let a = laser.theta + out.angle_min_rad + i as f64 * out.angle_increment_rad;
+            let r = cast(&self.grid, laser.position(), a, 30.0, occupied);
+            out.ranges.push(r.map_or(f32::NAN, |r| r as f32));
+        }
+    }
+}
+
+/// Runs up to `cycles`; `feed_scans` false starves the laser input; cycles in `fault` report a
+/// device fault.
+fn drive(cycles: u64, feed_scans: bool, fault: Option<std::ops::Range<u64>>) -> (Vec<CycleOutput>, World) {
+    let grid = room();
+    let tour = tour();
+    let cfg = ControlConfig::default();
+    let mut c = Controller::new(&grid, &tour, cfg.clone(), 1, 0).unwrap();
+    let mut w = World {
+        pose: tour.dock,
+        counts: [0.0; 2],
+        grid,
+    };
+    let mut scan = LaserScan::default();
+    let mut outs = Vec::new();
+    for k in 1..=cycles {
+        let t = k * PERIOD;
+        if feed_scans {
+            w.scan(&cfg, t, &mut scan);
+        }
+        let out = c.step(&CycleInput {
+            now_ns: t,
+            scan: feed_scans.then_some(&scan),
+            encoders: Some((t, w.encoders())),
+            device_fault: fault.as_ref().is_some_and(|f| f.contains(&k)),
+        });
+        w.step(&cfg, &out, PERIOD as f64 * 1e-9);
+        let done = out.mode == Mode::Finished;
+        outs.push(out);
+        if done {
+            break;
+        }
+    }
+    (outs, w)
+}
+
+#[test]
+fn drives_the_tour_to_the_end_and_back_to_the_dock() {
+    let (outs, w) = drive(40 * 120, true, None);
+    let last = outs.last().unwrap();
+    assert_eq!(last.mode, Mode::Finished, "not finished in 120 s");
+    assert!(w.pose.position().dist(Point2::new(1.5, 2.5)) < 0.3, "{:?}", w.pose);
+    let reached = outs
+        .iter()
+        .flat_map(|o| o.events.iter())
+        .filter(|e| matches!(e, Event::Waypoint(FollowEvent::Reached(_))))
+        .count();
+    assert!(reached >= 40, "{reached} waypoints reached");
+    // The estimate tracked the truth (ideal odometry: only the filter's own error).
+    let err = last.pose.position().dist(w.pose.position());
+    assert!(err < 0.05, "final estimate off by {err} m");
+    // Speed stayed within the tour speed, and it took about as long as the path at that speed.
+    assert!(outs.iter().all(|o| o.twist.v_mps <= 0.5 + 1e-9));
+    let secs = outs.len() as f64 / 40.0;
+    assert!(secs > 13.0 / 0.5 && secs < 3.0 * 13.0 / 0.5, "{secs} s");
+}
+
+#[test]
+fn no_scans_means_no_motion() {
+    let (outs, _) = drive(40, false, None);
+    assert!(outs
+        .iter()
+        .all(|o| o.mode == Mode::Stopped(StopReason::StaleScan) && o.twist.v_mps == 0.0));
+    let stops = outs
+        .iter()
+        .flat_map(|o| o.events.iter())
+        .filter(|e| matches!(e, Event::Stopped(StopReason::StaleScan)))
+        .count();
+    assert_eq!(stops, 1, "one stop event, not one per cycle");
+}
+
+#[test]
+fn a_device_fault_stops_the_robot_and_clearing_it_resumes() {
+    let (outs, _) = drive(300, true, Some(101..161));
+    assert!(outs[50].twist.v_mps > 0.0, "was driving before the fault");
+    assert!(outs[100..160]
+        .iter()
+        .all(|o| o.mode == Mode::Stopped(StopReason::DeviceFault) && o.wheels.left_mps == 0.0));
+    assert!(outs[160].events.contains(&Event::Resumed));
+    assert!(outs[250].twist.v_mps > 0.0, "drives again");
+}
+
+#[test]
+fn same_inputs_same_outputs() {
+    let (a, _) = drive(400, true, None);
+    let (b, _) = drive(400, true, None);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.pose, y.pose);
+        assert_eq!(x.wheels, y.wheels);
+        assert_eq!(x.cov, y.cov);
+    }
+}
