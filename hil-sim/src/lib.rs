@@ -2,4 +2,5 @@
 //! binary talks to, and the world they sense.
 
 pub mod fakes;
+pub mod render;
 pub mod world;

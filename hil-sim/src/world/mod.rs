@@ -1,3 +1,7 @@
-//! What the fake sensors see.
+//! The simulated store and what the fake sensors see of it.
 
+pub mod body;
+pub mod boxes;
+pub mod lidar;
 pub mod scene;
+pub mod store;

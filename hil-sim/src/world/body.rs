@@ -1,0 +1,423 @@
+//! The robot's true motion: a differential-drive body driven by the motor fake's wheel speeds.
+//!
+//! The robot's odometry knows only the nominal wheel geometry; the body moves with the true one
+//! (each wheel's radius a little off) and loses a little of each wheel's rim speed to slip, so
+//! odometry drifts the way it does on a real floor: systematically (the radius mismatch curves a
+//! "straight" drive) and randomly (slip).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robot::devices::odometry::WheelGeometry;
+use shared::geometry::{wrap_angle, Pose2};
+use std::f64::consts::TAU;
+
+/// The geometry the robot's configuration uses: 6 in (0.1524 m) wheels, 0.42 m between contact
+/// points, 4096 counts per wheel revolution (a 1024-line quadrature encoder, ×4).
+pub const NOMINAL: WheelGeometry = WheelGeometry {
+    wheel_radius_m: 0.0762,
+    wheel_base_m: 0.42,
+    counts_per_rev: 4096.0,
+};
+
+/// Relative radius errors of the simulated wheels against [`NOMINAL`]: tyre wear and inflation
+/// put real wheels a few tenths of a percent off, and never both the same way.
+pub const LEFT_RADIUS_ERROR: f64 = 0.003;
+pub const RIGHT_RADIUS_ERROR: f64 = -0.002;
+
+/// The drive's true geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueWheels {
+    pub counts_per_rev: f64,
+    pub radius_left_m: f64,
+    pub radius_right_m: f64,
+    pub wheel_base_m: f64,
+}
+
+impl TrueWheels {
+    /// `nominal` with each wheel's radius scaled by `1 + error`.
+    pub fn from_nominal(nominal: &WheelGeometry, left_error: f64, right_error: f64) -> Self {
+        Self {
+            counts_per_rev: nominal.counts_per_rev,
+            radius_left_m: nominal.wheel_radius_m * (1.0 + left_error),
+            radius_right_m: nominal.wheel_radius_m * (1.0 + right_error),
+            wheel_base_m: nominal.wheel_base_m,
+        }
+    }
+
+    /// Rim speeds (m/s) for wheel speeds in encoder pulses per second.
+    pub fn rim_speeds(&self, wheel_pps: [f64; 2]) -> [f64; 2] {
+        let per_pulse = TAU / self.counts_per_rev;
+        [
+            wheel_pps[0] * per_pulse * self.radius_left_m,
+            wheel_pps[1] * per_pulse * self.radius_right_m,
+        ]
+    }
+
+    fn is_valid(&self) -> bool {
+        [
+            self.counts_per_rev,
+            self.radius_left_m,
+            self.radius_right_m,
+            self.wheel_base_m,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0)
+    }
+}
+
+impl Default for TrueWheels {
+    fn default() -> Self {
+        Self::from_nominal(&NOMINAL, LEFT_RADIUS_ERROR, RIGHT_RADIUS_ERROR)
+    }
+}
+
+/// How much rim speed the wheels lose to the floor.
+///
+/// Slip `s` is the fraction lost: ground speed = rim speed × (1 − s). A floor-wide part wanders
+/// slowly within `[base_min, base_max]` (mean-reverting random walk), each wheel adds a small
+/// wandering part of its own (which is what makes the heading drift randomly), and load adds
+/// more: per m/s² of the wheel's acceleration and per rad/s of turn rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlipParams {
+    pub base_min: f64,
+    pub base_max: f64,
+    /// Standard deviation of the floor-wide part around the middle of its range.
+    pub base_sigma: f64,
+    /// Standard deviation of each wheel's own part.
+    pub wheel_sigma: f64,
+    /// Correlation time of both random walks.
+    pub time_constant_s: f64,
+    pub per_accel_mps2: f64,
+    pub per_turn_radps: f64,
+    /// Upper bound on the total.
+    pub max: f64,
+}
+
+impl Default for SlipParams {
+    /// 0.5–1 % on a shop floor, +0.4 % per m/s² and +0.3 % per rad/s; assumed figures for hard
+    /// rubber on vinyl, not measured.
+    fn default() -> Self {
+        Self {
+            base_min: 0.005,
+            base_max: 0.010,
+            base_sigma: 0.0015,
+            wheel_sigma: 0.0003,
+            time_constant_s: 2.0,
+            per_accel_mps2: 0.004,
+            per_turn_radps: 0.003,
+            max: 0.05,
+        }
+    }
+}
+
+impl SlipParams {
+    fn is_valid(&self) -> bool {
+        let all = [
+            self.base_min,
+            self.base_max,
+            self.base_sigma,
+            self.wheel_sigma,
+            self.time_constant_s,
+            self.per_accel_mps2,
+            self.per_turn_radps,
+            self.max,
+        ];
+        all.iter().all(|v| v.is_finite() && *v >= 0.0)
+            && self.base_min <= self.base_max
+            && self.base_max <= self.max
+            && self.max < 1.0
+            && self.time_constant_s > 0.0
+    }
+}
+
+/// Ground-truth velocity in the body frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Twist {
+    pub v_mps: f64,
+    pub w_radps: f64,
+}
+
+/// A body or step that cannot be simulated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BodyError {
+    #[error("bad step: dt {dt} s and wheel speeds {pps:?} pulses/s must be finite, dt ≥ 0")]
+    BadStep { dt: f64, pps: [f64; 2] },
+    #[error("wheel geometry must be finite and positive: {0:?}")]
+    BadWheels(TrueWheels),
+    #[error("slip parameters out of range (non-negative, base_min ≤ base_max ≤ max < 1): {0:?}")]
+    BadSlip(SlipParams),
+}
+
+/// One step's motion: constant speed and turn rate for `dt` (the wheels' speeds are held over
+/// the step), so the path is an arc and can be followed part way when something blocks it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepArc {
+    pub start: Pose2,
+    pub twist: Twist,
+    pub dt: f64,
+}
+
+impl StepArc {
+    /// The pose after `fraction` (0..=1) of the step, integrated exactly along the arc.
+    pub fn pose_at(&self, fraction: f64) -> Pose2 {
+        let t = self.dt * fraction;
+        let (v, w) = (self.twist.v_mps, self.twist.w_radps);
+        let th = self.start.theta;
+        let dth = w * t;
+        let (dx, dy) = if dth.abs() < 1e-9 {
+            // Straight to within 1e-9 rad: the midpoint heading is exact to second order.
+            let (s, c) = (th + 0.5 * dth).sin_cos();
+            (v * t * c, v * t * s)
+        } else {
+            let r = v / w;
+            let (s0, c0) = th.sin_cos();
+            let (s1, c1) = (th + dth).sin_cos();
+            (r * (s1 - s0), -r * (c1 - c0))
+        };
+        Pose2::new(self.start.x + dx, self.start.y + dy, wrap_angle(th + dth))
+    }
+}
+
+/// The simulated robot's base.
+#[derive(Debug, Clone)]
+pub struct Body {
+    wheels: TrueWheels,
+    slip_params: SlipParams,
+    rng: ChaCha8Rng,
+    pose: Pose2,
+    twist: Twist,
+    distance_m: f64,
+    /// Random parts of the slip: floor-wide, and per wheel.
+    floor_slip: f64,
+    wheel_slip: [f64; 2],
+    /// Total slip of each wheel in the last step.
+    slip: [f64; 2],
+    last_rim: [f64; 2],
+}
+
+impl Body {
+    pub fn new(
+        start: Pose2,
+        wheels: TrueWheels,
+        slip: SlipParams,
+        seed: u64,
+    ) -> Result<Self, BodyError> {
+        if !wheels.is_valid() {
+            return Err(BodyError::BadWheels(wheels));
+        }
+        if !slip.is_valid() {
+            return Err(BodyError::BadSlip(slip));
+        }
+        let mid = 0.5 * (slip.base_min + slip.base_max);
+        Ok(Self {
+            wheels,
+            slip_params: slip,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            pose: start,
+            twist: Twist::default(),
+            distance_m: 0.0,
+            floor_slip: mid,
+            wheel_slip: [0.0; 2],
+            slip: [mid; 2],
+            last_rim: [0.0; 2],
+        })
+    }
+
+    /// Advances `dt` seconds with the wheels at `wheel_pps` (left, right), nothing in the way.
+    pub fn step(&mut self, dt: f64, wheel_pps: [f64; 2]) -> Result<(), BodyError> {
+        let arc = self.plan(dt, wheel_pps)?;
+        self.follow(&arc, 1.0);
+        Ok(())
+    }
+
+    /// The arc the body would drive in the next `dt` seconds; draws this step's slip, so call it
+    /// once per step and then [`Body::follow`] it as far as the world allows.
+    pub fn plan(&mut self, dt: f64, wheel_pps: [f64; 2]) -> Result<StepArc, BodyError> {
+        if !(dt.is_finite() && dt >= 0.0 && wheel_pps.iter().all(|p| p.is_finite())) {
+            return Err(BodyError::BadStep { dt, pps: wheel_pps });
+        }
+        let rim = self.wheels.rim_speeds(wheel_pps);
+        let b = self.wheels.wheel_base_m;
+        let turn = ((rim[1] - rim[0]) / b).abs();
+        self.wander(dt);
+        let p = self.slip_params;
+        let mut ground = [0.0; 2];
+        for k in 0..2 {
+            let accel = if dt > 0.0 {
+                ((rim[k] - self.last_rim[k]) / dt).abs()
+            } else {
+                0.0
+            };
+            let s = self.floor_slip
+                + self.wheel_slip[k]
+                + p.per_accel_mps2 * accel
+                + p.per_turn_radps * turn;
+            self.slip[k] = s.clamp(0.0, p.max);
+            ground[k] = rim[k] * (1.0 - self.slip[k]);
+        }
+        self.last_rim = rim;
+        Ok(StepArc {
+            start: self.pose,
+            twist: Twist {
+                v_mps: 0.5 * (ground[0] + ground[1]),
+                w_radps: (ground[1] - ground[0]) / b,
+            },
+            dt,
+        })
+    }
+
+    /// Moves `fraction` (0..=1) of the way along `arc`; less than all of it when the body ran
+    /// into something part way.
+    pub fn follow(&mut self, arc: &StepArc, fraction: f64) {
+        let f = fraction.clamp(0.0, 1.0);
+        self.pose = arc.pose_at(f);
+        self.distance_m += arc.twist.v_mps.abs() * arc.dt * f;
+        self.twist = Twist {
+            v_mps: arc.twist.v_mps * f,
+            w_radps: arc.twist.w_radps * f,
+        };
+    }
+
+    /// Mean-reverting random walks (Ornstein–Uhlenbeck, exact discretisation) for the random
+    /// parts of the slip.
+    fn wander(&mut self, dt: f64) {
+        let p = self.slip_params;
+        let decay = (-dt / p.time_constant_s).exp();
+        let spread = (1.0 - decay * decay).sqrt();
+        let mid = 0.5 * (p.base_min + p.base_max);
+        let z = gaussian(&mut self.rng);
+        self.floor_slip = (mid + (self.floor_slip - mid) * decay + p.base_sigma * spread * z)
+            .clamp(p.base_min, p.base_max);
+        for k in 0..2 {
+            let z = gaussian(&mut self.rng);
+            self.wheel_slip[k] = self.wheel_slip[k] * decay + p.wheel_sigma * spread * z;
+        }
+    }
+
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    /// Velocity over the last step, as driven (zero when blocked).
+    pub fn twist(&self) -> Twist {
+        self.twist
+    }
+
+    /// Distance the centre has travelled over the ground, forwards or backwards.
+    pub fn distance_m(&self) -> f64 {
+        self.distance_m
+    }
+
+    /// Each wheel's slip in the last step (fraction of rim speed lost).
+    pub fn slip(&self) -> [f64; 2] {
+        self.slip
+    }
+
+    pub fn wheels(&self) -> &TrueWheels {
+        &self.wheels
+    }
+}
+
+/// A standard normal draw (Box–Muller).
+fn gaussian(rng: &mut impl Rng) -> f64 {
+    let u1: f64 = rng.random::<f64>().max(f64::MIN_POSITIVE);
+    let u2: f64 = rng.random();
+    (-2.0 * u1.ln()).sqrt() * (TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pps(mps: f64) -> f64 {
+        NOMINAL.pulses_per_second(mps)
+    }
+
+    #[test]
+    fn arc_matches_many_small_steps() {
+        let arc = StepArc {
+            start: Pose2::new(1.0, -2.0, 0.7),
+            twist: Twist {
+                v_mps: 0.8,
+                w_radps: -0.9,
+            },
+            dt: 2.0,
+        };
+        let end = arc.pose_at(1.0);
+        let mut p = arc.start;
+        let n = 100_000;
+        for _ in 0..n {
+            let small = StepArc {
+                start: p,
+                dt: arc.dt / f64::from(n),
+                ..arc
+            };
+            p = small.pose_at(1.0);
+        }
+        assert!(
+            (p.x - end.x).abs() < 1e-9 && (p.y - end.y).abs() < 1e-9,
+            "{p:?} {end:?}"
+        );
+        // Radius v/w: the chord of a turn of 1.8 rad.
+        let chord = 2.0 * (0.8 / 0.9) * (0.9f64).sin();
+        assert!((end.position().dist(arc.start.position()) - chord).abs() < 1e-12);
+        assert!((arc.pose_at(0.5).theta - (0.7 - 0.9)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn slip_stays_in_bounds_and_grows_with_load() {
+        let mut body = Body::new(
+            Pose2::default(),
+            TrueWheels::default(),
+            SlipParams::default(),
+            1,
+        )
+        .unwrap();
+        let mut cruise = Vec::new();
+        for k in 0..2000 {
+            // Ramp up over the first second, as the motor controller does.
+            let v = 0.5 * (f64::from(k) / 100.0).min(1.0);
+            body.step(0.01, [pps(v); 2]).unwrap();
+            if k > 100 {
+                cruise.extend(body.slip());
+            }
+        }
+        let p = SlipParams::default();
+        assert!(cruise
+            .iter()
+            .all(|s| *s >= p.base_min - 0.002 && *s <= p.base_max + 0.002));
+        let spread = cruise.iter().cloned().fold(f64::NAN, f64::max)
+            - cruise.iter().cloned().fold(f64::NAN, f64::min);
+        assert!(spread > 0.001, "the slip wanders: spread {spread}");
+        // Spinning hard adds turn slip.
+        body.step(0.01, [-pps(0.5), pps(0.5)]).unwrap();
+        body.step(0.01, [-pps(0.5), pps(0.5)]).unwrap();
+        let mean = 0.5 * (body.slip()[0] + body.slip()[1]);
+        assert!(mean > p.base_min + p.per_turn_radps * 2.0, "{mean}");
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let mut body = Body::new(
+            Pose2::default(),
+            TrueWheels::default(),
+            SlipParams::default(),
+            1,
+        )
+        .unwrap();
+        assert!(body.step(f64::NAN, [0.0; 2]).is_err());
+        assert!(body.step(-0.1, [0.0; 2]).is_err());
+        assert!(body.step(0.1, [f64::INFINITY, 0.0]).is_err());
+        let bad = TrueWheels {
+            wheel_base_m: 0.0,
+            ..TrueWheels::default()
+        };
+        assert!(Body::new(Pose2::default(), bad, SlipParams::default(), 1).is_err());
+        let bad = SlipParams {
+            max: 1.5,
+            ..SlipParams::default()
+        };
+        assert!(Body::new(Pose2::default(), TrueWheels::default(), bad, 1).is_err());
+        assert_eq!(body.pose(), Pose2::default());
+    }
+}
