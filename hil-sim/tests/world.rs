@@ -205,6 +205,9 @@ fn scene_sees_boxes_and_people_where_they_are() {
     let seen = with_both.range(FRAC_PI_2).unwrap();
     assert!((seen - 0.95).abs() < 1e-9, "{seen}");
     assert_eq!(with_both.range(0.3), Some(hit));
+    // What the laser fake holds.
+    let boxed: Box<dyn Scene> = Box::new(with_both.clone());
+    assert_eq!(boxed.range(FRAC_PI_2), Some(seen));
     let mut differs = 0;
     for a in beam_angles() {
         let (x, y) = (with_both.range(a), bare.range(a));
@@ -457,6 +460,16 @@ fn a_person_walking_into_a_standing_robot_is_no_collision() {
     }
     assert_eq!(world.collisions(), 1);
     assert_eq!(world.last_collision().unwrap().with, Obstacle::Person(0));
+    // Someone stepping into the side of a driving robot: a collision too.
+    let mut world = World::new(Arc::clone(grid), tour, start, no_boxes()).unwrap();
+    world.step(0.01, [pps(0.3); 2]).unwrap();
+    let side = world
+        .robot_pose()
+        .compose(Pose2::new(0.0, 0.5, 0.0))
+        .position();
+    world.set_people(&[(side, 0.25)]);
+    assert_eq!(world.collisions(), 1);
+    assert_eq!(world.contact(), Some(Obstacle::Person(0)));
 }
 
 #[test]

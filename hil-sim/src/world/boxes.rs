@@ -281,6 +281,7 @@ fn passable(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::SeedableRng;
     use std::f64::consts::FRAC_PI_4;
 
     #[test]
@@ -314,6 +315,96 @@ mod tests {
         for c in b.corners() {
             assert!(b.distance(c).0.abs() < 1e-12);
         }
+    }
+
+    /// A corridor `width` metres wide along x (walls one cell thick) and a tour down its middle.
+    fn corridor(width: f64) -> (OccupancyGrid, Tour) {
+        let res = 0.05;
+        let cells = (width / res).round() as i64 + 2;
+        let mut g = OccupancyGrid::new(400, cells as usize, res, Pose2::default(), Cell::Free);
+        for cx in 0..400 {
+            g.set(cx, 0, Cell::Occupied);
+            g.set(cx, cells - 1, Cell::Occupied);
+        }
+        let y = 0.5 * cells as f64 * res;
+        let waypoints = (0..=60)
+            .map(|k| shared::tour::Waypoint {
+                x: 1.0 + 0.3 * f64::from(k),
+                y,
+                theta: 0.0,
+                kind: shared::tour::WaypointKind::Transit,
+                segment: None,
+            })
+            .collect();
+        let tour = Tour {
+            version: shared::tour::TOUR_FORMAT_VERSION,
+            map: "corridor".into(),
+            mode: shared::tour::SegmentMode::Line,
+            dock: Pose2::new(1.0, y, 0.0),
+            offset_m: 0.61,
+            spacing_m: 0.3,
+            robot_radius_m: 0.3,
+            segments: Vec::new(),
+            connections: Vec::new(),
+            waypoints,
+            shelf_length_m: 0.0,
+            connection_length_m: 18.0,
+            total_length_m: 18.0,
+        };
+        (g, tour)
+    }
+
+    fn place_in(width: f64, count: usize, seed: u64) -> BoxPlacement {
+        let (g, tour) = corridor(width);
+        let params = BoxParams {
+            count,
+            ..BoxParams::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        place_boxes(
+            &g,
+            &Clearance::new(&g),
+            &tour,
+            tour.dock.position(),
+            &params,
+            &mut rng,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn boxes_go_only_where_the_robot_can_get_past() {
+        // 1.6 m: a box in the middle leaves at most 0.68 m a side, the robot needs 0.8 m.
+        let narrow = place_in(1.6, 3, 1);
+        assert_eq!((narrow.boxes.len(), narrow.missing()), (0, 3));
+        // 2.6 m: one side is always wide enough; 18 m of route, 2 m apart, 2 m from the dock.
+        let wide = place_in(2.6, 3, 1);
+        assert_eq!((wide.boxes.len(), wide.missing()), (3, 0));
+        let many = place_in(2.6, 100, 2);
+        assert!(
+            many.boxes.len() >= 5 && many.boxes.len() <= 9,
+            "{}",
+            many.boxes.len()
+        );
+        for b in &many.boxes {
+            assert!(b.center.x >= 3.0 - 1e-9 && b.size.iter().all(|s| (0.25..=0.4).contains(s)));
+        }
+        assert_ne!(place_in(2.6, 3, 1), place_in(2.6, 3, 5));
+        let bad = BoxParams {
+            size_range_m: (0.4, 0.2),
+            ..BoxParams::default()
+        };
+        let (g, tour) = corridor(2.6);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        assert!(place_boxes(
+            &g,
+            &Clearance::new(&g),
+            &tour,
+            Point2::default(),
+            &bad,
+            &mut rng
+        )
+        .is_err());
     }
 
     #[test]

@@ -119,6 +119,8 @@ pub struct World {
     nearest: Nearest,
     min_clearance_m: f64,
     collisions: Vec<Collision>,
+    /// Whether the wheels drove the robot forwards or backwards in the last step.
+    moving: bool,
 }
 
 impl World {
@@ -177,6 +179,7 @@ impl World {
             },
             min_clearance_m: f64::INFINITY,
             collisions: Vec::new(),
+            moving: false,
         };
         world.nearest = world.nearest_at(start);
         if world.nearest.clearance_m <= 0.0 {
@@ -192,14 +195,15 @@ impl World {
     }
 
     /// Replaces the people (centre, radius). Entries that are not finite circles are left out.
-    /// Someone stepping into the robot makes a contact but not a collision.
+    /// Someone stepping into the robot while it stands makes a contact but not a collision;
+    /// into the robot while it drives, a collision.
     pub fn set_people(&mut self, people: &[(Point2, f64)]) {
         self.people = people
             .iter()
             .filter(|(c, r)| c.x.is_finite() && c.y.is_finite() && r.is_finite() && *r > 0.0)
             .map(|&(center, radius)| Circle { center, radius })
             .collect();
-        self.settle(false);
+        self.settle();
     }
 
     /// Advances `dt` seconds with the wheels at `wheel_pps` (left, right; encoder pulses per
@@ -228,12 +232,13 @@ impl World {
         };
         self.body.follow(&arc, fraction);
         self.time_s += dt;
-        self.settle(arc.twist.v_mps.abs() >= MOVING_MPS);
+        self.moving = arc.twist.v_mps.abs() >= MOVING_MPS;
+        self.settle();
         Ok(())
     }
 
-    /// Updates the nearest obstacle and counts a contact that started while `moving`.
-    fn settle(&mut self, moving: bool) {
+    /// Updates the nearest obstacle and counts a contact that started while the robot drove.
+    fn settle(&mut self) {
         let was_touching = self.nearest.clearance_m <= 0.0;
         let pose = self.body.pose();
         self.nearest = self.nearest_at(pose);
@@ -241,7 +246,7 @@ impl World {
         if let (true, false, true, Some(with)) = (
             self.nearest.clearance_m <= 0.0,
             was_touching,
-            moving,
+            self.moving,
             self.nearest.obstacle,
         ) {
             self.collisions.push(Collision {
