@@ -76,6 +76,10 @@ impl Scene for LidarScene {
     fn range(&self, angle_rad: f64) -> Option<f64> {
         let from = self.laser.position();
         let a = self.laser.theta + angle_rad;
+        if !(a.is_finite() && from.x.is_finite() && from.y.is_finite()) {
+            // No direction to look in (and the grid walk needs one to end).
+            return None;
+        }
         let objects = self
             .boxes
             .iter()
@@ -120,10 +124,14 @@ impl LidarScene {
             if done >= limit {
                 return None;
             }
-            let chunk = (limit - done).min(WALK_CELLS);
+            let last = limit - done <= WALK_CELLS;
+            let chunk = if last { limit - done } else { WALK_CELLS };
             let start = from + step * done;
             if let Some(hit) = cast(grid, start, angle, chunk * res, occupied) {
                 return Some(done * res + hit);
+            }
+            if last {
+                return None;
             }
             done += chunk;
         }
@@ -167,5 +175,30 @@ mod tests {
         // Pointing away.
         assert_eq!(c.ray(o, FRAC_PI_2 * 2.0), None);
         assert_eq!(c.ray(Point2::new(3.1, 0.0), 1.0), Some(0.0));
+    }
+
+    #[test]
+    fn beams_from_off_the_grid_and_bad_angles() {
+        let mut g = shared::map::OccupancyGrid::new(
+            100,
+            40,
+            0.05,
+            Pose2::new(1.0, 1.0, 0.0),
+            shared::map::Cell::Free,
+        );
+        for cy in 0..40 {
+            g.set(99, cy, shared::map::Cell::Occupied);
+        }
+        let walls = Arc::new(WallMap::new(Arc::new(g)));
+        let scene = |p: Pose2| LidarScene::new(Arc::clone(&walls), p, Arc::from([]), Vec::new());
+        // From 2 m left of the grid: the wall's face at x = 1 + 99 · 0.05.
+        let outside = scene(Pose2::new(-1.0, 2.0, 0.0));
+        let d = outside.range(0.0).unwrap();
+        assert!((d - 6.95).abs() < 1e-9, "{d}");
+        assert_eq!(outside.range(FRAC_PI_2), None);
+        assert_eq!(outside.range(f64::NAN), None);
+        // Past the wall, looking on: nothing.
+        assert_eq!(scene(Pose2::new(7.0, 2.0, 0.0)).range(0.0), None);
+        assert_eq!(scene(Pose2::new(f64::INFINITY, 2.0, 0.0)).range(0.0), None);
     }
 }
