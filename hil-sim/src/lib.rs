@@ -2,5 +2,6 @@
 //! binary talks to, and the world they sense.
 
 pub mod fakes;
+pub mod render;
 pub mod world;
 pub mod run;
