@@ -1,3 +1,4 @@
 //! What the fake sensors see.
 
+pub mod people;
 pub mod scene;
