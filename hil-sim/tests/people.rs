@@ -432,23 +432,39 @@ fn same_seed_same_tracks() {
     assert_ne!(a, tracks(43));
 }
 
-#[test]
-fn step_cost_for_four_people() {
+/// Mean cost of one 1 kHz step with `people` on store28, and of building the crowd.
+fn step_cost(people: usize) -> (f64, f64, u32) {
     let map = store28();
-    let params = CrowdParams::default();
+    let params = CrowdParams {
+        people,
+        ..CrowdParams::default()
+    };
     let robot = Point2::new(40.5, 1.05);
+    let started = Instant::now();
     let mut crowd = Crowd::new(&map, params, robot).unwrap();
+    let build_ms = started.elapsed().as_secs_f64() * 1e3;
     let steps = 120_000;
     let started = Instant::now();
     for _ in 0..steps {
         crowd.step(0.001, robot, 0.3, Point2::default());
     }
     let per_step_us = started.elapsed().as_secs_f64() * 1e6 / steps as f64;
-    let plans: u32 = crowd.tallies().iter().map(|t| t.plans).sum();
-    println!("store28, 4 people at 1 kHz for 120 s: {per_step_us:.2} µs per step, {plans} routes");
+    let plans = crowd.tallies().iter().map(|t| t.plans).sum();
+    println!(
+        "store28, {people} people at 1 kHz for 120 s: {per_step_us:.2} µs per step, \
+         {plans} routes; Crowd::new {build_ms:.1} ms"
+    );
+    (per_step_us, build_ms, plans)
+}
+
+#[test]
+fn step_cost_at_one_kilohertz() {
+    let (four_us, _, plans) = step_cost(4);
     assert!(plans >= 8, "people hardly moved: {plans} routes");
     // The target is ≲ 20 µs; the bound leaves room for a busy machine.
-    assert!(per_step_us < 100.0, "{per_step_us:.1} µs per step");
+    assert!(four_us < 100.0, "{four_us:.1} µs per step");
+    let (eight_us, _, _) = step_cost(8);
+    assert!(eight_us < 200.0, "{eight_us:.1} µs per step");
 }
 
 #[test]
@@ -519,10 +535,11 @@ fn nonsense_steps_change_nothing() {
         crowd.step(dt, Point2::new(2.0, 2.0), 0.3, Point2::default());
     }
     assert_eq!(crowd.people(), &before[..]);
-    // A robot nowhere does not stop people walking, and a long step is split safely.
+    // A robot nowhere does not stop people walking, and long steps are split safely.
     for _ in 0..50 {
         crowd.step(0.1, Point2::new(f64::NAN, 0.0), 0.3, Point2::default());
     }
+    crowd.step(1e300, Point2::new(2.0, 2.0), 0.3, Point2::default());
     assert!(crowd
         .people()
         .iter()

@@ -118,6 +118,8 @@ pub struct Tally {
 const THINK_S: f64 = 0.05;
 /// Longest integration sub-step: at 1.4 m/s a person moves less than a 5 cm map cell.
 const MAX_SUBSTEP_S: f64 = 0.02;
+/// Longer steps advance only this far, so a wild `dt` cannot stall the caller.
+const MAX_STEP_S: f64 = 60.0;
 const VELOCITY_TAU_S: f64 = 0.25;
 /// Below this speed a standing person is exactly still.
 const STILL_MPS: f64 = 1e-3;
@@ -139,7 +141,9 @@ const TIGHT_M: f64 = 0.5;
 const TIGHT_COST: f64 = 1.0;
 const SEE_PEOPLE_M: f64 = 4.0;
 const SEE_ROBOT_M: f64 = 5.0;
-const PERSON_COMFORT_M: f64 = 0.2;
+/// Comfort margins between discs when steering; routes that keep clear of the robot or people
+/// keep `BLOCKER_PAD_M` more, so following them never feels too close.
+const PERSON_COMFORT_M: f64 = 0.1;
 const ROBOT_COMFORT_M: f64 = 0.15;
 const HORIZON_S: f64 = 4.0;
 const PERSON_WEIGHT: f64 = 1.0;
@@ -152,15 +156,16 @@ const MIN_TTC_S: f64 = 0.1;
 const PROGRESS_FRACTION: f64 = 0.3;
 const BLOCKER_PEOPLE_M: f64 = 3.0;
 const BLOCKER_ROBOT_M: f64 = 4.0;
-const BLOCKER_PAD_M: f64 = 0.1;
+const BLOCKER_PAD_M: f64 = 0.05;
 /// A pausing person this close to the robot (gap between discs) feels in the way.
 const CROWDED_GAP_M: f64 = 0.8;
 const GOAL_DRAWS: usize = 48;
 const SPAWN_DRAWS: usize = 400;
 const SPAWN_SPACING_M: f64 = 0.3;
-/// Candidate headings relative to the preferred one; each at full and half speed.
-const HEADINGS_DEG: [f64; 12] = [
-    0.0, 15.0, -15.0, 35.0, -35.0, 60.0, -60.0, 90.0, -90.0, 125.0, -125.0, 180.0,
+/// Candidate headings relative to the preferred one; each at full and half speed. Fine near
+/// straight ahead, where slipping past someone along a shelf needs a small turn.
+const HEADINGS_DEG: [f64; 14] = [
+    0.0, 8.0, -8.0, 18.0, -18.0, 35.0, -35.0, 60.0, -60.0, 90.0, -90.0, 125.0, -125.0, 180.0,
 ];
 
 /// The eight lattice neighbours; the first four are mirrored by the last four.
@@ -598,6 +603,10 @@ struct Mind {
     goal: usize,
     route: Vec<Point2>,
     next: usize,
+    /// The discs the route was planned to keep clear of; shortcuts keep clear of them too.
+    avoid: Vec<Disc>,
+    /// Give-ways since the person last got on; a second one in a row turns back at once.
+    fails: u32,
     patience_s: f64,
     /// Time spent not getting on while walking, or with the robot close by while pausing.
     stuck_s: f64,
@@ -781,6 +790,8 @@ impl Crowd {
                 goal: c,
                 route: Vec::new(),
                 next: 0,
+                avoid: Vec::new(),
+                fails: 0,
                 patience_s: draw_in(&mut rng, params.patience_range_s),
                 stuck_s: 0.0,
                 think_in_s: rng.random_range(0.0..THINK_S),
@@ -817,7 +828,8 @@ impl Crowd {
     }
 
     /// Advance by dt (≤ 0.01 s typical, called at 100–1000 Hz); the robot as a disc with its
-    /// velocity. A robot with a non-finite position or radius is ignored; bad `dt` does nothing.
+    /// velocity. A robot with a non-finite position or radius is ignored; a `dt` that is not a
+    /// positive number does nothing, and one over a minute advances a minute.
     pub fn step(
         &mut self,
         dt: f64,
@@ -838,6 +850,7 @@ impl Crowd {
                 Point2::default()
             },
         });
+        let dt = dt.min(MAX_STEP_S);
         let n = (dt / MAX_SUBSTEP_S).ceil().max(1.0);
         let h = dt / n;
         for _ in 0..n as u64 {
@@ -954,6 +967,7 @@ impl Crowd {
                 let m = &mut self.minds[i];
                 let getting_on = self.people[i].velocity.dot(dir) >= PROGRESS_FRACTION * m.speed;
                 m.stuck_s = if getting_on {
+                    m.fails = 0;
                     (m.stuck_s - THINK_S).max(0.0)
                 } else {
                     m.stuck_s + THINK_S
@@ -983,7 +997,9 @@ impl Crowd {
             let after = m.route[m.next + 1];
             if p.dist(m.route[m.next]) < CORNER_M
                 || (p.dist(after) < SHORTCUT_M
-                    && self.floor.clear_line(p, after, self.floor.min_clear, &[]))
+                    && self
+                        .floor
+                        .clear_line(p, after, self.floor.min_clear, &m.avoid))
             {
                 m.next += 1;
             }
@@ -1015,7 +1031,7 @@ impl Crowd {
     /// Leaves a pause early because the robot has been close by for too long.
     fn step_away(&mut self, i: usize, robot: Option<&Robot>) {
         let p = self.people[i].position;
-        let discs = self.blockers(i, robot);
+        let discs = self.blockers(i, robot, None);
         let away = robot.map(|r| (r.position - p).normalized());
         self.minds[i].stuck_s = 0.0;
         self.minds[i].patience_s = draw_in(&mut self.rng, self.params.patience_range_s);
@@ -1035,11 +1051,12 @@ impl Crowd {
             self.arrive(i);
             return;
         }
-        let discs = self.blockers(i, robot);
+        let discs = self.blockers(i, robot, Some(dir));
         if !discs.is_empty() {
             self.tallies[i].give_ways += 1;
         }
-        if self.route_to(i, goal, &discs) {
+        self.minds[i].fails += 1;
+        if self.minds[i].fails == 1 && self.route_to(i, goal, &discs) {
             return;
         }
         if self.reroute(i, &discs, Some(dir)) {
@@ -1050,25 +1067,32 @@ impl Crowd {
         self.minds[i].activity = Activity::Pausing { left_s: wait };
     }
 
-    /// The robot and people near person `i`, grown so routes leave room to pass.
-    fn blockers(&self, i: usize, robot: Option<&Robot>) -> Vec<Disc> {
+    /// The robot and people near person `i` (only those `ahead`, when given: whoever is behind
+    /// does not stand in the way), grown so routes leave room to pass.
+    fn blockers(&self, i: usize, robot: Option<&Robot>, ahead: Option<Point2>) -> Vec<Disc> {
         let me = &self.people[i];
         let mut discs = Vec::new();
         if let Some(r) = robot.filter(|r| r.position.dist(me.position) < BLOCKER_ROBOT_M) {
             discs.push(Disc {
                 centre: r.position,
-                radius: me.radius_m + r.radius + self.params.robot_gap_m + BLOCKER_PAD_M,
+                radius: self.robot_reach(r) + BLOCKER_PAD_M,
             });
         }
         for (j, o) in self.people.iter().enumerate() {
-            if j != i && o.position.dist(me.position) < BLOCKER_PEOPLE_M {
+            let d = o.position - me.position;
+            if j != i && d.norm() < BLOCKER_PEOPLE_M && ahead.is_none_or(|a| d.dot(a) > 0.0) {
                 discs.push(Disc {
                     centre: o.position,
-                    radius: me.radius_m + o.radius_m + BLOCKER_PAD_M,
+                    radius: me.radius_m + o.radius_m + PERSON_COMFORT_M + BLOCKER_PAD_M,
                 });
             }
         }
         discs
+    }
+
+    /// Centre distance a person keeps from the robot when steering.
+    fn robot_reach(&self, r: &Robot) -> f64 {
+        self.params.radius_m + r.radius + self.params.robot_gap_m + ROBOT_COMFORT_M
     }
 
     /// Plans person `i`'s route to lattice cell `goal` keeping out of `discs`; on success the
@@ -1112,6 +1136,8 @@ impl Crowd {
             .smooth(p, &self.search.cells, discs, &mut m.route);
         m.goal = goal;
         m.next = 0;
+        m.avoid.clear();
+        m.avoid.extend_from_slice(discs);
         m.activity = Activity::Walking;
         m.stuck_s = 0.0;
         self.tallies[i].plans += 1;
@@ -1144,8 +1170,7 @@ impl Crowd {
             if let Some(r) = robot {
                 let d = r.position - me.position;
                 if d.dot(d) < SEE_ROBOT_M * SEE_ROBOT_M {
-                    let reach = me.radius_m + r.radius + self.params.robot_gap_m + ROBOT_COMFORT_M;
-                    cost += ROBOT_WEIGHT * threat(d, v - r.velocity, reach);
+                    cost += ROBOT_WEIGHT * threat(d, v - r.velocity, self.robot_reach(r));
                 }
             }
             if cost < best.0 {
@@ -1180,6 +1205,16 @@ mod tests {
             time_to_contact(Point2::new(0.5, 0.0), Point2::default(), 1.0),
             Some(0.0)
         );
+    }
+
+    #[test]
+    fn frame_matches_the_grid_on_a_rotated_map() {
+        let g = OccupancyGrid::new(40, 30, 0.05, Pose2::new(3.0, -1.0, 0.7), Cell::Free);
+        let f = Frame::new(&g);
+        for k in 0..200 {
+            let p = Point2::new(k as f64 * 0.013 - 1.0, (k as f64 * 0.37).sin() * 2.0);
+            assert_eq!(f.cell(p), g.world_to_cell(p), "{p:?}");
+        }
     }
 
     #[test]
