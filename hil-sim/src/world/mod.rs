@@ -3,5 +3,6 @@
 pub mod body;
 pub mod boxes;
 pub mod lidar;
+pub mod people;
 pub mod scene;
 pub mod store;
