@@ -340,7 +340,8 @@ fn people_make_way_for_a_robot_driving_down_a_corridor() {
     // A 14 m corridor, 1.5 m wide: nobody can pass the robot in it.
     let length = 14.0;
     let map = two_rooms(length, 1.5);
-    let end_x = 7.0 + length + 1.0;
+    let corridor = 7.0..7.0 + length;
+    let end_x = corridor.end + 1.0;
     let mut encounters = 0;
     for seed in 0..6 {
         let params = CrowdParams {
@@ -356,9 +357,12 @@ fn people_make_way_for_a_robot_driving_down_a_corridor() {
         let mut crowd = Crowd::new(&map, params.clone(), robot.position).unwrap();
         let mut arrived = None;
         let mut waited = 0.0;
+        // Time someone spent in the corridor ahead of the robot while it was in there too:
+        // they cannot get past it, so they had to leave by the far end.
+        let mut ahead = 0.0;
         // A cautious robot: 0.3 m/s along the corridor, waiting whenever someone is within
         // 0.25 m, until everyone is 0.4 m clear.
-        let tracks = run(
+        run(
             &map,
             &mut crowd,
             &params,
@@ -366,6 +370,13 @@ fn people_make_way_for_a_robot_driving_down_a_corridor() {
             240.0,
             &mut robot,
             |t, people, r| {
+                if corridor.contains(&r.position.x)
+                    && people
+                        .iter()
+                        .any(|p| p.position.x > r.position.x && corridor.contains(&p.position.x))
+                {
+                    ahead += 0.01;
+                }
                 let near = people
                     .iter()
                     .map(|p| gap(p, r))
@@ -384,19 +395,12 @@ fn people_make_way_for_a_robot_driving_down_a_corridor() {
             },
         );
         let arrived = arrived.unwrap_or(f64::INFINITY);
-        let in_corridor = tracks
-            .iter()
-            .filter(|t| {
-                t.iter()
-                    .any(|p| p.position.x > 8.0 && p.position.x < 6.0 + length)
-            })
-            .count();
         println!(
             "seed {seed}: robot through after {arrived:.1} s, waited {waited:.1} s, \
-             {in_corridor} people used the corridor, {:?}",
+             someone ahead of it for {ahead:.1} s, {:?}",
             crowd.tallies()
         );
-        if waited > 0.0 {
+        if ahead > 1.0 {
             encounters += 1;
         }
         // Driving non-stop takes (end_x − 5) / 0.3 ≈ 57 s.

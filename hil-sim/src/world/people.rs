@@ -5,16 +5,18 @@
 //!
 //! The model, in layers:
 //! - **Floor.** A person of radius `r` may stand where the map's clearance (exact distance to the
-//!   nearest occupied or unknown cell, [`Clearance`]) is at least `r + wall_margin_m`.
-//! - **Routes.** A coarse 0.25 m lattice of floor cells, 8-connected where the straight line
+//!   nearest occupied or unknown cell, [`Clearance`]) is at least `r + wall_margin_m`, read at
+//!   the map cell holding their centre; the margin (0.1 m) more than covers the half-diagonal
+//!   of a cell that reading can be off by, so a body never touches a shelf.
+//! - **Routes.** A coarse lattice (the multiple of map cells nearest 0.25 m) of floor cells, 8-connected where the straight line
 //!   between two centres stays on the floor. Goals are lattice cells of the largest connected
 //!   area, 70 % of them close to a shelf or wall (shoppers stop at shelves), at least 3 m away.
 //!   A* on the lattice, with a small extra cost near shelves so people keep to aisle centres,
 //!   then greedy line-of-sight smoothing: a route is a handful of corner points. Routes are
 //!   planned only on a new goal or when a person is stuck, so planning costs little on average.
-//! - **Steering** (20 Hz per person, like a walker's reaction time). Among 25 candidate
-//!   velocities around the direction to the next corner (full and half speed at angles up to
-//!   ±180°, and standing still), pick the one that deviates least from the preferred velocity
+//! - **Steering** (20 Hz per person, like a walker's reaction time). Among 29 candidate
+//!   velocities around the direction to the next corner (full and half speed at 14 angles up
+//!   to ±180°, and standing still), pick the one that deviates least from the preferred velocity
 //!   while penalising short times to contact with other people and the robot (each extrapolated
 //!   at its current velocity, with a comfort margin) and heading into shelves.
 //! - **Integration** at every step: velocity relaxes towards the chosen one (τ = 0.25 s) and a
@@ -27,8 +29,10 @@
 //!   back now and then (on average once a minute) towards a new goal behind them.
 //! - **Giving way.** A walker who makes little progress towards the next corner for their
 //!   patience (1–3 s, drawn anew each time) gives way: plans again with the robot and nearby
-//!   people as discs to keep clear of (a detour around them), or, when that fails, turns back to
-//!   a goal reachable without passing them. A pausing person whom the robot keeps close company
+//!   people ahead as discs to keep clear of (a detour around them), or, when that fails or they
+//!   were blocked again since, turns back to a goal reachable without passing them (or, boxed
+//!   in, waits and tries again). Someone blocked within 1.5 m of their goal just stops there.
+//!   A pausing person whom the robot keeps close company
 //!   for their patience cuts the pause short and walks away from it. Either way the robot, which
 //!   may be waiting for the person, can pass.
 //!
