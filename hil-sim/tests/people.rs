@@ -236,6 +236,48 @@ fn shoppers_roam_a_synthetic_store() {
     check_roaming(&crowd, &params, &tracks, 0.005);
 }
 
+#[test]
+fn a_rotated_map_works_alike() {
+    // The two rooms again, with the map frame's origin moved and turned.
+    let plain = two_rooms(6.0, 2.0);
+    let map = OccupancyGrid::from_cells(
+        plain.width(),
+        plain.height(),
+        plain.resolution(),
+        Pose2::new(-4.0, 7.0, 0.6),
+        plain.cells().to_vec(),
+    )
+    .unwrap();
+    let params = CrowdParams {
+        people: 4,
+        seed: 2,
+        ..CrowdParams::default()
+    };
+    let mut robot = RobotDisc {
+        position: map.grid_to_world(Point2::new(10.0 / 0.05, 4.0 / 0.05)),
+        radius: 0.3,
+        velocity: Point2::default(),
+    };
+    let mut crowd = Crowd::new(&map, params.clone(), robot.position).unwrap();
+    let tracks = run(
+        &map,
+        &mut crowd,
+        &params,
+        100.0,
+        180.0,
+        &mut robot,
+        |_, _, _| {},
+    );
+    for (i, track) in tracks.iter().enumerate() {
+        let walked = distance_walked(track);
+        let t = crowd.tallies()[i];
+        assert!(
+            walked > 50.0 && t.goals_reached >= 3,
+            "person {i}: {walked:.0} m, {t:?}"
+        );
+    }
+}
+
 /// Runs four people for ten minutes around a robot parked in the middle of the corridor
 /// between two rooms; returns the tracks and the robot.
 fn parked_in_corridor(width: f64, seed: u64) -> (Crowd, Vec<Vec<Person>>, RobotDisc) {

@@ -902,8 +902,12 @@ impl Crowd {
                     d = d - n * d.dot(n).min(0.0);
                 }
                 Some(None) => {
-                    let (a, b) = (Point2::new(d.x, 0.0), Point2::new(0.0, d.y));
-                    let (first, second) = if d.x.abs() >= d.y.abs() {
+                    // Map walls run along the grid's axes: slide along one of them.
+                    let f = &self.floor.frame;
+                    let (ex, ey) = (Point2::new(f.cos, f.sin), Point2::new(-f.sin, f.cos));
+                    let (along_x, along_y) = (d.dot(ex), d.dot(ey));
+                    let (a, b) = (ex * along_x, ey * along_y);
+                    let (first, second) = if along_x.abs() >= along_y.abs() {
                         (a, b)
                     } else {
                         (b, a)
