@@ -143,11 +143,25 @@ pub struct Hl {
     free: Vec<f64>,
     /// Cost of each candidate heading, from the last step.
     costs: Vec<f64>,
+    /// Per block of [`BLOCK`] headings, (largest free distance after the first sweep pass + R)²:
+    /// a point farther than that cannot shorten any heading of the block.
+    block_bound2: Vec<f64>,
+    /// The current chunk's usable points, capacity [`CHUNK`].
+    prepared: Vec<Prepared>,
     step_rad: f64,
 }
 
 /// Relative slack below which a cost counts as no progress (rounding of `D² + f² − 2Df·cos`).
 const PROGRESS_EPS: f64 = 1e-9;
+/// Scan points prepared at a time; bounds from earlier chunks stay valid for later ones, so any
+/// scan size is handled without allocating. 2048 covers one scan of common 2-D lidars.
+const CHUNK: usize = 2048;
+/// Headings per block of the sweep's pruning bound: small enough to prune tightly, large enough
+/// that the skipped arithmetic outweighs the test.
+const BLOCK: usize = 4;
+/// Widening of each point's heading range, above the error of [`approx_atan2`] twice over (bearing
+/// and half-width).
+const ANGLE_SLACK: f64 = 0.004;
 /// Reachable points this close in distance to the target count as equally good.
 const TIE_M: f64 = 0.005;
 /// A best heading that brings the robot less than this nearer the target counts as blocked, so
@@ -173,6 +187,8 @@ impl Hl {
             sin,
             free: vec![params.horizon_m; n],
             costs: vec![0.0; n],
+            block_bound2: vec![0.0; n.div_ceil(BLOCK)],
+            prepared: Vec::with_capacity(CHUNK),
             step_rad,
         }
     }
@@ -210,9 +226,6 @@ impl Hl {
         side: ShelfSide,
     ) -> AvoidOutput {
         let p = self.params;
-        let inflated = p.robot_radius_m + p.safety_margin_m;
-        let inflated2 = inflated * inflated;
-        let reach_limit = p.horizon_m + inflated;
         let target_ok = target.x.is_finite() && target.y.is_finite();
         let target_dist = if target_ok { target.norm() } else { 0.0 };
         let target_bearing = if target_ok {
@@ -222,38 +235,9 @@ impl Hl {
         };
         let (s0, c0) = target_bearing.sin_cos();
 
-        self.free.fill(p.horizon_m);
-        let mut free_toward_target = p.horizon_m;
-        let mut nearest = f64::INFINITY;
-        let mut stop = false;
-        for &q in obstacles {
-            if !(q.x.is_finite() && q.y.is_finite()) {
-                continue;
-            }
-            let d2 = q.x * q.x + q.y * q.y;
-            if d2 > reach_limit * reach_limit {
-                continue;
-            }
-            let d = d2.sqrt();
-            nearest = nearest.min(d);
-            if d < p.stop_distance_m && q.x > 0.0 && q.y.abs() < p.robot_radius_m {
-                stop = true;
-            }
-            free_toward_target = free_toward_target.min(free_along(q, d2, inflated2, c0, s0));
-            let bearing = q.y.atan2(q.x);
-            let half = if d > inflated {
-                (inflated / d).asin()
-            } else {
-                PI / 2.0
-            };
-            self.shorten(q, d2, inflated2, bearing - half, bearing + half);
-            if bearing - half < -PI {
-                self.shorten(q, d2, inflated2, bearing - half + 2.0 * PI, PI);
-            }
-            if bearing + half > PI {
-                self.shorten(q, d2, inflated2, -PI, bearing + half - 2.0 * PI);
-            }
-        }
+        let sweep = self.sweep(obstacles, c0, s0);
+        let (free_toward_target, nearest2, stop) =
+            (sweep.free_toward_target, sweep.nearest2, sweep.stop);
 
         let (heading, free_m, blocked) = if target_dist < REACHED_M {
             (0.0, self.free_at_zero(), false)
@@ -306,7 +290,7 @@ impl Hl {
             cmd.v_mps = 0.0;
             // The footprint is a disc, so turning in place sweeps nothing new unless the scan
             // already touches it.
-            if nearest < p.robot_radius_m {
+            if nearest2 < p.robot_radius_m * p.robot_radius_m {
                 cmd.w_radps = 0.0;
             }
         }
@@ -319,24 +303,137 @@ impl Hl {
         }
     }
 
+    /// Fills `free` from the scan, and measures what the stop and the target ray need.
+    ///
+    /// Two passes per chunk of [`CHUNK`] points, for speed with an exact result: the first
+    /// applies each point to the single heading nearest its bearing, which bounds every block of
+    /// headings from above; the second applies each point to its whole range but skips blocks
+    /// whose bound is already below the point's nearest possible contribution (`d − R`).
+    fn sweep(&mut self, obstacles: &[Point2], c0: f64, s0: f64) -> Sweep {
+        let p = self.params;
+        let inflated = p.robot_radius_m + p.safety_margin_m;
+        let inflated2 = inflated * inflated;
+        let reach2 = (p.horizon_m + inflated) * (p.horizon_m + inflated);
+        let stop2 = p.stop_distance_m * p.stop_distance_m;
+        let n = self.free.len();
+
+        self.free.fill(p.horizon_m);
+        let mut out = Sweep {
+            free_toward_target: p.horizon_m,
+            nearest2: f64::INFINITY,
+            stop: false,
+        };
+        for chunk in obstacles.chunks(CHUNK) {
+            // Within capacity: never reallocates.
+            self.prepared.clear();
+            for q in chunk {
+                let d2 = q.x * q.x + q.y * q.y;
+                // Infinite coordinates give an infinite or NaN d2.
+                if d2.is_nan() || d2 > reach2 {
+                    continue;
+                }
+                out.nearest2 = out.nearest2.min(d2);
+                if d2 < stop2 && q.x > 0.0 && q.y.abs() < p.robot_radius_m {
+                    out.stop = true;
+                }
+                let inside = d2 <= inflated2;
+                lower(&mut out.free_toward_target, *q, inside, inflated2, c0, s0);
+                // The bearing and half-width only bound which headings to test, so a fast
+                // approximation widened by its error bound is enough; the test itself is exact.
+                let bearing = approx_atan2(q.y, q.x);
+                let half = if inside {
+                    PI / 2.0
+                } else {
+                    approx_atan2(inflated, (d2 - inflated2).sqrt())
+                } + ANGLE_SLACK;
+                let k = (bearing + p.fov_half_rad) / self.step_rad + 0.5;
+                if k >= 0.0 && k < n as f64 {
+                    let k = k as usize;
+                    let (c, s) = (self.cos[k], self.sin[k]);
+                    lower(&mut self.free[k], *q, inside, inflated2, c, s);
+                }
+                self.prepared.push(Prepared {
+                    q: *q,
+                    d2,
+                    inside,
+                    lo: bearing - half,
+                    hi: bearing + half,
+                });
+            }
+            for (b, bound) in self.block_bound2.iter_mut().enumerate() {
+                let top = self.free[b * BLOCK..((b + 1) * BLOCK).min(n)]
+                    .iter()
+                    .fold(0.0, |m: f64, f| m.max(*f));
+                *bound = (top + inflated) * (top + inflated);
+            }
+            for i in 0..self.prepared.len() {
+                let pt = self.prepared[i];
+                self.shorten(&pt, pt.lo, pt.hi);
+                if pt.lo < -PI {
+                    self.shorten(&pt, pt.lo + 2.0 * PI, PI);
+                }
+                if pt.hi > PI {
+                    self.shorten(&pt, -PI, pt.hi - 2.0 * PI);
+                }
+            }
+        }
+        out
+    }
+
     /// Lowers the free distance of the candidate headings between `lo` and `hi` (radians) for
-    /// the inflated point `q`. The index range is widened by one on each side so rounding in the
-    /// bearing cannot skip a heading; the exact test in [`free_along`] decides.
-    fn shorten(&mut self, q: Point2, d2: f64, inflated2: f64, lo: f64, hi: f64) {
-        let fov = self.params.fov_half_rad;
+    /// the scan point `pt`.
+    fn shorten(&mut self, pt: &Prepared, lo: f64, hi: f64) {
+        let p = &self.params;
+        let inflated = p.robot_radius_m + p.safety_margin_m;
+        let inflated2 = inflated * inflated;
         let last = (self.angles.len() - 1) as f64;
-        let first = ((lo + fov) / self.step_rad).ceil() - 1.0;
-        let end = ((hi + fov) / self.step_rad).floor() + 1.0;
-        if end < 0.0 || first > last {
+        let a = (lo + p.fov_half_rad) / self.step_rad;
+        let b = (hi + p.fov_half_rad) / self.step_rad;
+        if b < 0.0 || a > last {
             return;
         }
-        let first = first.clamp(0.0, last) as usize;
-        let end = end.clamp(0.0, last) as usize;
-        for i in first..=end {
-            let f = free_along(q, d2, inflated2, self.cos[i], self.sin[i]);
-            if f < self.free[i] {
-                self.free[i] = f;
+        // ceil(a) and floor(b) + 1 by truncation (both non-negative here), which is cheaper
+        // than the library calls on the baseline x86-64 target.
+        let first = if a <= 0.0 {
+            0
+        } else {
+            let t = a as usize;
+            t + usize::from((t as f64) < a)
+        };
+        let end = b.min(last) as usize + 1;
+        if first >= end {
+            return;
+        }
+        let (q, d2) = (pt.q, pt.d2);
+        if pt.inside {
+            let free = &mut self.free[first..end];
+            let cos = &self.cos[first..end];
+            let sin = &self.sin[first..end];
+            for ((f, c), s) in free.iter_mut().zip(cos).zip(sin) {
+                lower(f, q, true, inflated2, *c, *s);
             }
+            return;
+        }
+        // Runs of consecutive blocks the point may still improve (bound > d ⟺ bound² > d²).
+        let keep = |i: usize, bounds: &[f64]| bounds[i / BLOCK] > d2;
+        let mut i = first;
+        while i < end {
+            if !keep(i, &self.block_bound2) {
+                i = ((i / BLOCK + 1) * BLOCK).min(end);
+                continue;
+            }
+            let mut j = ((i / BLOCK + 1) * BLOCK).min(end);
+            while j < end && keep(j, &self.block_bound2) {
+                j = ((j / BLOCK + 1) * BLOCK).min(end);
+            }
+            lower_run(
+                &mut self.free[i..j],
+                &self.cos[i..j],
+                &self.sin[i..j],
+                q,
+                inflated2,
+            );
+            i = j;
         }
     }
 
@@ -426,23 +523,92 @@ impl Hl {
     }
 }
 
-/// Distance the robot centre can travel along the unit direction (c, s) before entering the disc
-/// of radius √inflated2 around `q`; infinite if it never does. Inside the disc, directions that
-/// move away from `q` stay free and the others are blocked at once.
-fn free_along(q: Point2, d2: f64, inflated2: f64, c: f64, s: f64) -> f64 {
+/// Lowers `free` to the distance the robot centre can travel along the unit direction (c, s)
+/// before entering the disc of radius √inflated2 around `q`, if that is shorter. Inside the disc
+/// (`inside`), directions that move away from `q` stay free and the others are blocked at once.
+/// The square root is only taken when the distance is known to be shorter, which is rare once
+/// the nearest points have been seen; that keeps the per-heading test to a few multiplications.
+#[inline(always)]
+fn lower(free: &mut f64, q: Point2, inside: bool, inflated2: f64, c: f64, s: f64) {
     let along = q.x * c + q.y * s;
-    if d2 <= inflated2 {
-        return if along > 0.0 { 0.0 } else { f64::INFINITY };
-    }
     if along <= 0.0 {
-        return f64::INFINITY;
+        return;
+    }
+    if inside {
+        *free = 0.0;
+        return;
     }
     let across = q.y * c - q.x * s;
     let disc = inflated2 - across * across;
     if disc < 0.0 {
-        f64::INFINITY
+        return;
+    }
+    // along − √disc < free  ⟺  gap < √disc.
+    let gap = along - *free;
+    if gap < 0.0 || gap * gap < disc {
+        *free = along - disc.sqrt();
+    }
+}
+
+/// [`lower`] over a run of headings for a point outside its inflated disc, written without
+/// branches so it vectorises: the square root costs less than the mispredicted tests it replaces.
+fn lower_run(free: &mut [f64], cos: &[f64], sin: &[f64], q: Point2, inflated2: f64) {
+    for ((f, c), s) in free.iter_mut().zip(cos).zip(sin) {
+        let along = q.x * c + q.y * s;
+        let across = q.y * c - q.x * s;
+        let disc = inflated2 - across * across;
+        let cand = along - disc.max(0.0).sqrt();
+        let hit = along > 0.0 && disc >= 0.0 && cand < *f;
+        *f = if hit { cand } else { *f };
+    }
+}
+
+/// A usable scan point with what both sweep passes need.
+#[derive(Clone, Copy, Debug)]
+struct Prepared {
+    q: Point2,
+    d2: f64,
+    /// Inside its own inflated disc.
+    inside: bool,
+    /// Heading range it may shorten (radians, possibly beyond ±π).
+    lo: f64,
+    hi: f64,
+}
+
+/// What the scan sweep measures besides the free distances.
+struct Sweep {
+    free_toward_target: f64,
+    /// Squared distance of the nearest usable scan point.
+    nearest2: f64,
+    /// A raw point is within the stop distance in the front band.
+    stop: bool,
+}
+
+/// atan2 to within 0.0015 rad (< [`ANGLE_SLACK`]), with the polynomial of Rajan et al., "Efficient
+/// approximations for the arctangent function", IEEE Signal Processing Magazine 2006 (eq. 7),
+/// on the octant-reduced ratio.
+fn approx_atan2(y: f64, x: f64) -> f64 {
+    use core::f64::consts::{FRAC_PI_2, FRAC_PI_4};
+    let (ax, ay) = (x.abs(), y.abs());
+    if ax == 0.0 && ay == 0.0 {
+        return 0.0;
+    }
+    let (z, steep) = if ay <= ax {
+        (ay / ax, false)
     } else {
-        along - disc.sqrt()
+        (ax / ay, true)
+    };
+    let mut a = FRAC_PI_4 * z - z * (z - 1.0) * (0.2447 + 0.0663 * z);
+    if steep {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
     }
 }
 
@@ -509,6 +675,22 @@ mod tests {
         for (i, (a, b)) in h.free.iter().zip(&naive).enumerate() {
             assert!((a - b).abs() < 1e-9, "heading {i}: {a} vs {b}");
         }
+    }
+
+    #[test]
+    fn approx_atan2_stays_within_the_slack() {
+        let mut worst: f64 = 0.0;
+        for k in 0..20_000 {
+            let a = -PI + k as f64 * (2.0 * PI / 20_000.0);
+            let r = 0.1 + (k % 7) as f64;
+            let (y, x) = (r * a.sin(), r * a.cos());
+            let err = (approx_atan2(y, x) - y.atan2(x)).abs();
+            // ±π are the same direction.
+            worst = worst.max(err.min((err - 2.0 * PI).abs()));
+        }
+        assert!(worst < ANGLE_SLACK / 2.0, "{worst}");
+        assert!(worst > 1e-5, "an approximation, so not exact: {worst}");
+        assert_eq!(approx_atan2(0.0, 0.0), 0.0);
     }
 
     #[test]
