@@ -148,7 +148,10 @@ pub struct Hl {
     block_bound2: Vec<f64>,
     /// The current chunk's usable points, capacity [`CHUNK`].
     prepared: Vec<Prepared>,
-    step_rad: f64,
+    /// Candidate headings per radian.
+    per_rad: f64,
+    /// The CPU has AVX, so the sweep's inner loop runs 4 lanes wide.
+    avx: bool,
 }
 
 /// Relative slack below which a cost counts as no progress (rounding of `D² + f² − 2Df·cos`).
@@ -189,7 +192,11 @@ impl Hl {
             costs: vec![0.0; n],
             block_bound2: vec![0.0; n.div_ceil(BLOCK)],
             prepared: Vec::with_capacity(CHUNK),
-            step_rad,
+            per_rad: 1.0 / step_rad,
+            #[cfg(target_arch = "x86_64")]
+            avx: std::arch::is_x86_feature_detected!("avx"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx: false,
         }
     }
 
@@ -346,7 +353,7 @@ impl Hl {
                 } else {
                     approx_atan2(inflated, (d2 - inflated2).sqrt())
                 } + ANGLE_SLACK;
-                let k = (bearing + p.fov_half_rad) / self.step_rad + 0.5;
+                let k = (bearing + p.fov_half_rad) * self.per_rad + 0.5;
                 if k >= 0.0 && k < n as f64 {
                     let k = k as usize;
                     let (c, s) = (self.cos[k], self.sin[k]);
@@ -387,8 +394,8 @@ impl Hl {
         let inflated = p.robot_radius_m + p.safety_margin_m;
         let inflated2 = inflated * inflated;
         let last = (self.angles.len() - 1) as f64;
-        let a = (lo + p.fov_half_rad) / self.step_rad;
-        let b = (hi + p.fov_half_rad) / self.step_rad;
+        let a = (lo + p.fov_half_rad) * self.per_rad;
+        let b = (hi + p.fov_half_rad) * self.per_rad;
         if b < 0.0 || a > last {
             return;
         }
@@ -426,13 +433,15 @@ impl Hl {
             while j < end && keep(j, &self.block_bound2) {
                 j = ((j / BLOCK + 1) * BLOCK).min(end);
             }
-            lower_run(
-                &mut self.free[i..j],
-                &self.cos[i..j],
-                &self.sin[i..j],
-                q,
-                inflated2,
-            );
+            let (free, cos, sin) = (&mut self.free[i..j], &self.cos[i..j], &self.sin[i..j]);
+            #[cfg(target_arch = "x86_64")]
+            if self.avx {
+                // SAFETY: `avx` is only set when the CPU reports AVX (see `new`).
+                unsafe { lower_run_avx(free, cos, sin, q, inflated2) };
+                i = j;
+                continue;
+            }
+            lower_run(free, cos, sin, q, inflated2);
             i = j;
         }
     }
@@ -440,7 +449,7 @@ impl Hl {
     /// Free distance along the candidate nearest straight ahead (only reported).
     fn free_at_zero(&self) -> f64 {
         let i =
-            ((self.params.fov_half_rad / self.step_rad).round() as usize).min(self.free.len() - 1);
+            ((self.params.fov_half_rad * self.per_rad).round() as usize).min(self.free.len() - 1);
         self.free[i]
     }
 
@@ -552,6 +561,7 @@ fn lower(free: &mut f64, q: Point2, inside: bool, inflated2: f64, c: f64, s: f64
 
 /// [`lower`] over a run of headings for a point outside its inflated disc, written without
 /// branches so it vectorises: the square root costs less than the mispredicted tests it replaces.
+#[inline(always)]
 fn lower_run(free: &mut [f64], cos: &[f64], sin: &[f64], q: Point2, inflated2: f64) {
     for ((f, c), s) in free.iter_mut().zip(cos).zip(sin) {
         let along = q.x * c + q.y * s;
@@ -573,6 +583,14 @@ struct Prepared {
     /// Heading range it may shorten (radians, possibly beyond ±π).
     lo: f64,
     hi: f64,
+}
+
+/// [`lower_run`] compiled for 4-lane AVX instead of 2-lane SSE2: the same operations in the same
+/// order (no fused multiply-add), so both give bit-identical results.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn lower_run_avx(free: &mut [f64], cos: &[f64], sin: &[f64], q: Point2, inflated2: f64) {
+    lower_run(free, cos, sin, q, inflated2);
 }
 
 /// What the scan sweep measures besides the free distances.
