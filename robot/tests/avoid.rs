@@ -420,6 +420,18 @@ fn step_allocates_nothing() {
     );
     let after = ALLOCS.with(|c| c.get());
     assert_eq!(after - before, 0);
+    // A scan larger than anything the laser sends is handled in place too.
+    let big: Vec<Point2> = scan.iter().cycle().take(10_000).copied().collect();
+    let before = ALLOCS.with(|c| c.get());
+    hl.step(
+        &big,
+        Point2::new(3.0, 0.0),
+        Twist::default(),
+        DT,
+        ShelfSide::Left,
+    );
+    let after = ALLOCS.with(|c| c.get());
+    assert_eq!(after - before, 0);
     let probe = std::hint::black_box(vec![0u8; 16]);
     assert!(
         ALLOCS.with(|c| c.get()) > after,

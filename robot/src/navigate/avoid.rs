@@ -6,8 +6,9 @@
 //!
 //! Everything is in the robot frame (x forward, y left), so the current heading is 0. The scan is
 //! consumed point by point: each point, inflated to a disc of radius `robot_radius + margin`,
-//! shortens only the headings within `±asin(R/d)` of its bearing, which keeps one step at
-//! O(points × headings touched) instead of O(points × headings).
+//! shortens only the headings within `±asin(R/d)` of its bearing, and headings already known to
+//! be shorter than the point's distance are skipped, so a step costs a fraction of
+//! O(points × headings) while giving the same free distances.
 //!
 //! Naming: `tau_s` here is the time-to-collision constant (navground names it `eta`); `eta_s`
 //! is the relaxation time of the turn toward the chosen heading.
@@ -39,7 +40,8 @@ pub struct HlParams {
     /// Limits both speeding up and braking, except for the emergency stop.
     pub max_accel_mps2: f64,
     pub max_angular_accel_radps2: f64,
-    /// A raw scan point closer than this in front of the robot stops it at once.
+    /// A raw scan point closer than this (from the robot centre) in front of the robot (x > 0,
+    /// within the robot's width) stops it at once, bypassing the deceleration limit.
     pub stop_distance_m: f64,
     /// Preference for passing an obstacle on the shelf side, as the margin in cos(detour angle)
     /// by which the other side must be better to win; 0 disables it.
@@ -681,17 +683,47 @@ mod tests {
             })
             .collect();
         let naive = naive_free(&h, &pts);
-        h.step(
-            &pts,
-            Point2::new(3.0, 0.0),
-            Twist::default(),
-            0.025,
-            ShelfSide::None,
-        );
+        let t = Point2::new(3.0, 0.0);
+        let out = h.step(&pts, t, Twist::default(), 0.025, ShelfSide::None);
         let blocked_somewhere = h.free.iter().filter(|f| **f < 4.0).count();
         assert!(blocked_somewhere > 50, "{blocked_somewhere}");
         for (i, (a, b)) in h.free.iter().zip(&naive).enumerate() {
             assert!((a - b).abs() < 1e-9, "heading {i}: {a} vs {b}");
+        }
+        // The 2-lane fallback gives bit-identical results to the AVX loop (when there is one).
+        let mut narrow = hl();
+        narrow.avx = false;
+        let out_narrow = narrow.step(&pts, t, Twist::default(), 0.025, ShelfSide::None);
+        assert_eq!(narrow.free, h.free);
+        assert_eq!(out_narrow, out);
+    }
+
+    #[test]
+    fn scans_larger_than_a_chunk_give_the_same_free_distances() {
+        let mut h = hl();
+        // Far points fill the first chunks; the near ones, which decide, come in the last.
+        let pts: Vec<Point2> = (0..3 * CHUNK + 40)
+            .map(|k| {
+                let a = -PI + (k as f64 * 0.754_877) % (2.0 * PI);
+                let d = if k < 3 * CHUNK {
+                    3.0 + (k as f64 * 0.381_966) % 1.4
+                } else {
+                    0.5 + (k as f64 * 0.381_966) % 0.5
+                };
+                Point2::new(d * a.cos(), d * a.sin())
+            })
+            .collect();
+        let naive = naive_free(&h, &pts);
+        h.step(
+            &pts,
+            Point2::new(0.0, 3.0),
+            Twist::default(),
+            0.025,
+            ShelfSide::None,
+        );
+        assert!(h.free.iter().filter(|f| **f < 1.0).count() > 20);
+        for (a, b) in h.free.iter().zip(&naive) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
         }
     }
 
