@@ -331,6 +331,55 @@ fn shelf_bias_picks_the_requested_side_of_a_symmetric_obstacle() {
 }
 
 #[test]
+fn shelf_bias_yields_when_the_shelf_side_has_no_room() {
+    let p = HlParams::default();
+    // The photographed shelf 0.6 m to the right, a box just right of the path: too narrow on
+    // the shelf side, so the robot must pass on the left even though it prefers the right.
+    let mut world = segment(Point2::new(-2.0, -0.6), Point2::new(12.0, -0.6), 0.025);
+    world.extend(segment(
+        Point2::new(-2.0, 2.0),
+        Point2::new(12.0, 2.0),
+        0.025,
+    ));
+    world.extend(square(Point2::new(3.0, -0.1), 0.2));
+    let mut hl = Hl::new(p);
+    let tr = run(
+        &mut hl,
+        &world,
+        Pose2::default(),
+        carrot(2.0, 8.0),
+        ShelfSide::Right,
+        25.0,
+    );
+    assert!(tr.min_clearance >= p.robot_radius_m, "{}", tr.min_clearance);
+    let left = tr.poses.iter().map(|q| q.y).fold(f64::MIN, f64::max);
+    assert!(left > 0.4, "{left}");
+    assert!(tr.poses.iter().any(|q| q.x > 7.0));
+}
+
+#[test]
+fn acceleration_limits_hold_when_the_target_jumps_behind() {
+    let mut hl = Hl::new(HlParams::default());
+    let p = *hl.params();
+    let moving = Twist {
+        v_mps: 0.5,
+        w_radps: -0.4,
+    };
+    let out = hl.step(&[], Point2::new(-2.0, 0.3), moving, DT, ShelfSide::None);
+    assert!(
+        (out.cmd.v_mps - (0.5 - p.max_accel_mps2 * DT)).abs() < 1e-12,
+        "{out:?}"
+    );
+    assert!(
+        (out.cmd.w_radps - (-0.4 + p.max_angular_accel_radps2 * DT)).abs() < 1e-12,
+        "{out:?}"
+    );
+    // With no time elapsed nothing can change.
+    let out = hl.step(&[], Point2::new(-2.0, 0.3), moving, 0.0, ShelfSide::None);
+    assert_eq!(out.cmd, moving);
+}
+
+#[test]
 fn shelf_bias_has_no_effect_in_free_space() {
     let world = corridor(1.6);
     let goal = |_| Point2::new(9.0, 0.4);

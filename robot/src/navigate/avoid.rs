@@ -51,10 +51,11 @@ pub struct HlParams {
 impl Default for HlParams {
     /// Reasons for the values: the robot disc and margin match the Scarab platform (paper III-B)
     /// with 10 cm to spare; 4 m covers a shelf aisle's length of interest at tour speed (8 s
-    /// ahead). `tau = 1 s` with `a = 0.5 m/s²` keeps `v ≤ 2·a·tau`, so the `free/tau` speed profile
-    /// never asks for more braking than the limit. `eta = 0.5 s` turns a 45° error at the 1.5 rad/s
-    /// limit. `shelf_bias = 0.1` lets the shelf side win unless the far side needs a clearly
-    /// smaller detour (e.g. 30° on the shelf side still beats 17° on the far side).
+    /// ahead). `tau = 1 s` makes `v_max / tau` equal the 0.5 m/s² deceleration limit, so the
+    /// `free/tau` profile toward a static obstacle never asks for more braking than allowed.
+    /// `eta = 0.5 s` turns a 45° error at the 1.5 rad/s limit. `shelf_bias = 0.1` lets the shelf
+    /// side win unless the far side needs a clearly smaller detour (e.g. 30° on the shelf side
+    /// still beats 17° on the far side).
     fn default() -> Self {
         Self {
             robot_radius_m: 0.30,
