@@ -316,13 +316,16 @@ impl Hl {
     /// Fills `free` from the scan, and measures what the stop and the target ray need.
     ///
     /// Two passes per chunk of [`CHUNK`] points, for speed with an exact result: the first
-    /// applies each point to the single heading nearest its bearing, which bounds every block of
-    /// headings from above; the second applies each point to its whole range but skips blocks
-    /// whose bound is already below the point's nearest possible contribution (`d − R`).
+    /// bounds the free distance of the heading nearest each point's bearing from above, which
+    /// bounds every block of headings; the second applies each point exactly to its whole range
+    /// but skips blocks whose bound is already below the point's nearest possible contribution
+    /// (`d − R`). A value left by the first pass is never the final one unless exact: the point
+    /// that wrote it lowers the same heading to its exact distance in the second pass.
     fn sweep(&mut self, obstacles: &[Point2], c0: f64, s0: f64) -> Sweep {
         let p = self.params;
         let inflated = p.robot_radius_m + p.safety_margin_m;
         let inflated2 = inflated * inflated;
+        let inv_inflated = 1.0 / inflated;
         let reach2 = (p.horizon_m + inflated) * (p.horizon_m + inflated);
         let stop2 = p.stop_distance_m * p.stop_distance_m;
         let n = self.free.len();
@@ -360,7 +363,20 @@ impl Hl {
                 if k >= 0.0 && k < n as f64 {
                     let k = k as usize;
                     let (c, s) = (self.cos[k], self.sin[k]);
-                    lower(&mut self.free[k], *q, inside, inflated2, c, s);
+                    let along = q.x * c + q.y * s;
+                    let across = q.y * c - q.x * s;
+                    let disc = inflated2 - across * across;
+                    if along > 0.0 && disc >= 0.0 {
+                        // An upper bound of this point's exact distance along heading k
+                        // (√disc ≥ disc / R as disc ≤ R²; the nanometre covers rounding), so no
+                        // square root, and pass two still leaves the exact value.
+                        let bound = if inside {
+                            0.0
+                        } else {
+                            along - disc * inv_inflated + 1e-9
+                        };
+                        self.free[k] = self.free[k].min(bound);
+                    }
                 }
                 self.prepared.push(Prepared {
                     q: *q,
