@@ -246,6 +246,26 @@ fn wall_across_the_path_stops_before_contact() {
 }
 
 #[test]
+fn starting_inside_the_margin_it_edges_away_and_carries_on() {
+    let mut hl = Hl::new(HlParams::default());
+    // A wall 0.35 m to the right: inside the 0.4 m inflation, so only headings that open the gap
+    // are free.
+    let wall = segment(Point2::new(-2.0, -0.35), Point2::new(12.0, -0.35), 0.025);
+    let tr = run(
+        &mut hl,
+        &wall,
+        Pose2::default(),
+        carrot(2.0, 10.0),
+        ShelfSide::Right,
+        20.0,
+    );
+    assert!(tr.min_clearance > 0.35 - 1e-3, "{}", tr.min_clearance);
+    let last = tr.poses.last().copied().unwrap_or_default();
+    assert!(last.x > 5.0, "{last:?}");
+    assert!(last.y > 0.04, "{last:?}");
+}
+
+#[test]
 fn sudden_obstacle_in_front_stops_at_once() {
     let mut hl = Hl::new(HlParams::default());
     let moving = Twist {
