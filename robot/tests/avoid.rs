@@ -246,6 +246,26 @@ fn wall_across_the_path_stops_before_contact() {
 }
 
 #[test]
+fn starting_inside_the_margin_it_edges_away_and_carries_on() {
+    let mut hl = Hl::new(HlParams::default());
+    // A wall 0.35 m to the right: inside the 0.4 m inflation, so only headings that open the gap
+    // are free.
+    let wall = segment(Point2::new(-2.0, -0.35), Point2::new(12.0, -0.35), 0.025);
+    let tr = run(
+        &mut hl,
+        &wall,
+        Pose2::default(),
+        carrot(2.0, 10.0),
+        ShelfSide::Right,
+        20.0,
+    );
+    assert!(tr.min_clearance > 0.35 - 1e-3, "{}", tr.min_clearance);
+    let last = tr.poses.last().copied().unwrap_or_default();
+    assert!(last.x > 5.0, "{last:?}");
+    assert!(last.y > 0.04, "{last:?}");
+}
+
+#[test]
 fn sudden_obstacle_in_front_stops_at_once() {
     let mut hl = Hl::new(HlParams::default());
     let moving = Twist {
@@ -328,6 +348,55 @@ fn shelf_bias_picks_the_requested_side_of_a_symmetric_obstacle() {
         );
         assert!(tr.poses.last().is_some_and(|q| q.x > 7.5));
     }
+}
+
+#[test]
+fn shelf_bias_yields_when_the_shelf_side_has_no_room() {
+    let p = HlParams::default();
+    // The photographed shelf 0.6 m to the right, a box just right of the path: too narrow on
+    // the shelf side, so the robot must pass on the left even though it prefers the right.
+    let mut world = segment(Point2::new(-2.0, -0.6), Point2::new(12.0, -0.6), 0.025);
+    world.extend(segment(
+        Point2::new(-2.0, 2.0),
+        Point2::new(12.0, 2.0),
+        0.025,
+    ));
+    world.extend(square(Point2::new(3.0, -0.1), 0.2));
+    let mut hl = Hl::new(p);
+    let tr = run(
+        &mut hl,
+        &world,
+        Pose2::default(),
+        carrot(2.0, 8.0),
+        ShelfSide::Right,
+        25.0,
+    );
+    assert!(tr.min_clearance >= p.robot_radius_m, "{}", tr.min_clearance);
+    let left = tr.poses.iter().map(|q| q.y).fold(f64::MIN, f64::max);
+    assert!(left > 0.4, "{left}");
+    assert!(tr.poses.iter().any(|q| q.x > 7.0));
+}
+
+#[test]
+fn acceleration_limits_hold_when_the_target_jumps_behind() {
+    let mut hl = Hl::new(HlParams::default());
+    let p = *hl.params();
+    let moving = Twist {
+        v_mps: 0.5,
+        w_radps: -0.4,
+    };
+    let out = hl.step(&[], Point2::new(-2.0, 0.3), moving, DT, ShelfSide::None);
+    assert!(
+        (out.cmd.v_mps - (0.5 - p.max_accel_mps2 * DT)).abs() < 1e-12,
+        "{out:?}"
+    );
+    assert!(
+        (out.cmd.w_radps - (-0.4 + p.max_angular_accel_radps2 * DT)).abs() < 1e-12,
+        "{out:?}"
+    );
+    // With no time elapsed nothing can change.
+    let out = hl.step(&[], Point2::new(-2.0, 0.3), moving, 0.0, ShelfSide::None);
+    assert_eq!(out.cmd, moving);
 }
 
 #[test]
@@ -417,6 +486,18 @@ fn step_allocates_nothing() {
         },
         DT,
         ShelfSide::Right,
+    );
+    let after = ALLOCS.with(|c| c.get());
+    assert_eq!(after - before, 0);
+    // A scan larger than anything the laser sends is handled in place too.
+    let big: Vec<Point2> = scan.iter().cycle().take(10_000).copied().collect();
+    let before = ALLOCS.with(|c| c.get());
+    hl.step(
+        &big,
+        Point2::new(3.0, 0.0),
+        Twist::default(),
+        DT,
+        ShelfSide::Left,
     );
     let after = ALLOCS.with(|c| c.get());
     assert_eq!(after - before, 0);
