@@ -71,6 +71,7 @@ fn main() {
             max_duration_s: None,
             speed_mps: 0.5,
             robot_bin: None,
+            control: None,
         };
         if let Err(e) = hil_sim::run::map_and_tour(&plan_cfg) {
             println!("{name:<24} skipped: {e:#}");

@@ -88,6 +88,7 @@ fn run_tour(a: RunArgs) -> Result<()> {
         max_duration_s: a.max_duration,
         speed_mps: a.speed,
         robot_bin: a.robot_bin,
+        control: None,
     };
     let r = hil_sim::run::run(&cfg)?;
     println!(

@@ -32,6 +32,7 @@ fn config(map: PathBuf, out: PathBuf, seed: u64) -> RunConfig {
         max_duration_s: None,
         speed_mps: 0.5,
         robot_bin: None,
+        control: None,
     }
 }
 

@@ -29,6 +29,7 @@ fn robot_binary_drives_a_minute_over_ptys() {
         max_duration_s: Some(70.0),
         speed_mps: 0.5,
         robot_bin: None,
+        control: None,
     };
     let r = run(&cfg).unwrap();
     eprintln!("{r:#?}");

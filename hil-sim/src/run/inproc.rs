@@ -4,24 +4,23 @@
 
 use super::host::{LidarHost, MotorHost};
 use super::score::Sample;
-use super::{score, time_limit_s, Report, RunConfig, Tracks, ROBOT_RADIUS_M};
+use super::{build_world, score, step_people, time_limit_s, Report, RunConfig, Tracks};
 use crate::fakes::faults::Faults;
 use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use crate::fakes::runner::{FakeDevice, Injector};
 use crate::fakes::utm30lx::Utm30lx;
 use crate::world::boxes::BoxObstacle;
-use crate::world::people::{Crowd, CrowdParams};
-use crate::world::store::{World, WorldParams};
 use anyhow::{Context, Result};
 use robot::control::step::{ControlConfig, Controller, CycleInput, Event, Mode, StopReason};
+use robot::control::live::CycleSink;
+use robot::control::record::TsvRecorder;
 use robot::control::timing::LoopTiming;
 use robot::laser::LaserScan;
 use robot::localize::carmen::CarmenWriter;
-use shared::geometry::{Point2, Pose2};
+use shared::geometry::Pose2;
 use shared::map::OccupancyGrid;
 use shared::tour::Tour;
 use std::io::BufWriter;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const TICK_NS: u64 = 1_000_000;
@@ -30,9 +29,11 @@ const TRACK_EVERY_NS: u64 = 500_000_000;
 
 /// The control configuration both transports use.
 pub fn control_config(cfg: &RunConfig) -> ControlConfig {
-    let mut c = ControlConfig::default();
+    let mut c = cfg.control.clone().unwrap_or_default();
     c.hl.max_speed_mps = cfg.speed_mps;
-    c.hl.robot_radius_m = ROBOT_RADIUS_M;
+    c.amcl.recovery_alpha_slow = 0.0;
+    c.amcl.recovery_alpha_fast = 0.0;
+    c.hl.robot_radius_m = super::ROBOT_RADIUS_M;
     c
 }
 
@@ -55,30 +56,7 @@ pub fn run(
 ) -> Result<(Report, Tracks, Vec<BoxObstacle>)> {
     let base = Instant::now();
     let at = |ns: u64| base + Duration::from_nanos(ns);
-    let map = Arc::new(grid.clone());
-    let start = start_pose(tour.dock, cfg.seed);
-    let mut world = World::new(
-        Arc::clone(&map),
-        tour,
-        start,
-        WorldParams {
-            seed: cfg.seed,
-            boxes: cfg.boxes,
-            footprint_radius_m: ROBOT_RADIUS_M,
-            ..WorldParams::default()
-        },
-    )
-    .context("cannot build the simulated store")?;
-    let mut crowd = Crowd::new(
-        grid,
-        CrowdParams {
-            people: cfg.people,
-            seed: cfg.seed ^ 0x9e37_79b9,
-            ..CrowdParams::default()
-        },
-        start.position(),
-    )
-    .context("cannot place the people")?;
+    let (mut world, mut crowd, _) = build_world(cfg, grid, tour)?;
 
     let mut lidar = Utm30lx::new(Box::new(world.scene()), at(0)).with_timer(0, at(0));
     let mut motor = RoboClaw::new(RoboClawModel::default(), at(0));
@@ -97,6 +75,17 @@ pub fn run(
         None => None,
     };
 
+    // The same record `robot drive` keeps, so both transports leave the same files.
+    let robot_dir = cfg.out.join("robot");
+    std::fs::create_dir_all(&robot_dir)
+        .with_context(|| format!("cannot create {}", robot_dir.display()))?;
+    let create = |name: &str| -> Result<BufWriter<std::fs::File>> {
+        let p = robot_dir.join(name);
+        Ok(BufWriter::new(
+            std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?,
+        ))
+    };
+    let mut recorder = TsvRecorder::new(create("poses.tsv")?, create("events.tsv")?);
     let limit_ns = (time_limit_s(cfg, tour) * 1e9) as u64;
     let mut scan = LaserScan {
         ranges: Vec::with_capacity(1081),
@@ -111,27 +100,17 @@ pub fn run(
     let mut samples = Vec::new();
     let mut people = Vec::with_capacity(cfg.people);
     let mut idle = Vec::new();
-    let (mut finished, mut obstacle_stops, mut collisions_seen) = (false, 0u64, 0u64);
+    let (mut finished, mut obstacle_stops, mut collisions_seen) = (false, 0u64, 0usize);
     let mut t: u64 = 0;
     while t <= limit_ns {
         t += TICK_NS;
         let now = at(t);
         idle.clear();
         motor.tick(now, &mut motor_inj, &mut idle);
-        world.step(TICK_NS as f64 * 1e-9, motor.speeds());
+        world.step(TICK_NS as f64 * 1e-9, motor.speeds())?;
         if (t / TICK_NS) % CROWD_EVERY == 0 {
-            let robot = world.robot_pose();
-            let (v, _) = world.twist();
-            let vel = Point2::new(v * robot.theta.cos(), v * robot.theta.sin());
-            crowd.step(
-                (CROWD_EVERY * TICK_NS) as f64 * 1e-9,
-                robot.position(),
-                ROBOT_RADIUS_M,
-                vel,
-            );
-            people.clear();
-            people.extend(crowd.people().iter().map(|p| (p.position, p.radius_m)));
-            world.set_people(&people);
+            let dt = (CROWD_EVERY * TICK_NS) as f64 * 1e-9;
+            step_people(&mut world, &mut crowd, dt, &mut people);
         }
         if world.collisions() > collisions_seen {
             collisions_seen = world.collisions();
@@ -156,7 +135,9 @@ pub fn run(
         };
         let clock = Instant::now();
         let out = controller.step(&input);
-        timing.record(u64::try_from(clock.elapsed().as_nanos()).unwrap_or(u64::MAX));
+        let cycle_ns = u64::try_from(clock.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        timing.record(cycle_ns);
+        recorder.cycle(t, &out, cycle_ns);
         motor_host.set_speeds(&mut motor, out.wheels, now, &mut motor_inj)?;
         if let Some(w) = carmen.as_mut() {
             let t_s = t as f64 * 1e-9;
@@ -191,13 +172,14 @@ pub fn run(
             break;
         }
     }
-    if let Some(w) = carmen {
-        w.finish()?;
+    recorder.finish().context("cannot write the run record")?;
+    if let Some(mut w) = carmen {
+        w.flush()?;
     }
     let (skipped_m, skipped_waypoints) = controller.follower().skipped();
     let report = Report {
         finished,
-        collisions: world.collisions(),
+        collisions: world.collisions() as u64,
         min_clearance_m: world.min_clearance_m(),
         skipped_m,
         skipped_waypoints,

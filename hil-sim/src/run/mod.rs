@@ -10,6 +10,9 @@ pub mod inproc;
 pub mod pty;
 pub mod score;
 
+use crate::world::boxes::BoxParams;
+use crate::world::people::{Crowd, CrowdParams};
+use crate::world::store::{World, WorldParams};
 use anyhow::{Context, Result};
 use robot::plan::planner::{Maps, PlanParams, Planner};
 use serde::Serialize;
@@ -45,6 +48,9 @@ pub struct RunConfig {
     pub speed_mps: f64,
     /// The `robot` binary for the pty transport.
     pub robot_bin: Option<PathBuf>,
+    /// Control settings for the in-process transport (default: the robot's); benchmarks use it
+    /// to pin the particle count.
+    pub control: Option<robot::control::step::ControlConfig>,
 }
 
 /// `report.json`.
@@ -137,6 +143,7 @@ pub fn run(cfg: &RunConfig) -> Result<Report> {
         .with_context(|| format!("cannot write {}", path.display()))?;
     write_track(&cfg.out.join("truth.tsv"), &tracks.truth)?;
     write_track(&cfg.out.join("estimate.tsv"), &tracks.estimate)?;
+    write_people(&cfg.out.join("people.tsv"), &tracks.people)?;
     let truth: Vec<Pose2> = tracks.truth.iter().map(|(_, p)| *p).collect();
     let estimate: Vec<Pose2> = tracks.estimate.iter().map(|(_, p)| *p).collect();
     let img = crate::render::render_trajectory(&crate::render::TrajectoryDrawing {
@@ -154,12 +161,70 @@ pub fn run(cfg: &RunConfig) -> Result<Report> {
     Ok(report)
 }
 
+/// The store for one run: the world with its boxes, the crowd, and the robot's true start.
+pub fn build_world(
+    cfg: &RunConfig,
+    grid: &OccupancyGrid,
+    tour: &Tour,
+) -> Result<(World, Crowd, Pose2)> {
+    let start = inproc::start_pose(tour.dock, cfg.seed);
+    let world = World::new(
+        std::sync::Arc::new(grid.clone()),
+        tour,
+        start,
+        WorldParams {
+            seed: cfg.seed,
+            boxes: BoxParams {
+                count: cfg.boxes,
+                ..BoxParams::default()
+            },
+            footprint_radius_m: ROBOT_RADIUS_M,
+            ..WorldParams::default()
+        },
+    )
+    .context("cannot build the simulated store")?;
+    let crowd = Crowd::new(
+        grid,
+        CrowdParams {
+            people: cfg.people,
+            seed: cfg.seed ^ 0x9e37_79b9,
+            ..CrowdParams::default()
+        },
+        start.position(),
+    )
+    .context("cannot place the people")?;
+    Ok((world, crowd, start))
+}
+
+/// Moves the people one step around the robot and shows them to the world.
+pub fn step_people(world: &mut World, crowd: &mut Crowd, dt: f64, scratch: &mut Vec<(Point2, f64)>) {
+    let robot = world.robot_pose();
+    let v = world.body().twist().v_mps;
+    let vel = Point2::new(v * robot.theta.cos(), v * robot.theta.sin());
+    crowd.step(dt, robot.position(), ROBOT_RADIUS_M, vel);
+    scratch.clear();
+    scratch.extend(crowd.people().iter().map(|p| (p.position, p.radius_m)));
+    world.set_people(scratch);
+}
+
 /// `t x y yaw` per line, seconds since the run started.
 fn write_track(path: &Path, track: &[(f64, Pose2)]) -> Result<()> {
     use std::fmt::Write as _;
     let mut text = String::from("t\tx\ty\tyaw\n");
     for (t, p) in track {
         let _ = writeln!(text, "{t:.4}\t{:.5}\t{:.5}\t{:.6}", p.x, p.y, p.theta);
+    }
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// `person x y` per line, every half second of the run.
+fn write_people(path: &Path, tracks: &[Vec<Point2>]) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::from("person\tx\ty\n");
+    for (i, track) in tracks.iter().enumerate() {
+        for p in track {
+            let _ = writeln!(text, "{i}\t{:.3}\t{:.3}", p.x, p.y);
+        }
     }
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -2,20 +2,16 @@
 //! thread of its own, and the real `robot drive` binary driving the tour through them. The
 //! robot's `poses.tsv` and this side's ground truth share CLOCK_MONOTONIC, so they pair up.
 
-use super::inproc::{control_config, start_pose};
 use super::score::{truth_at, Sample};
-use super::{score, time_limit_s, Report, RunConfig, Tracks, ROBOT_RADIUS_M};
+use super::{build_world, score, step_people, time_limit_s, Report, RunConfig, Tracks};
 use crate::fakes::faults::Faults;
 use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use crate::fakes::runner::spawn;
 use crate::fakes::utm30lx::Utm30lx;
 use crate::world::boxes::BoxObstacle;
-use crate::world::people::{Crowd, CrowdParams};
-use crate::world::store::{World, WorldParams};
 use anyhow::{bail, Context, Result};
 use robot::control::clock::{Clock, MonotonicClock};
 use robot::control::record::read_poses;
-use shared::geometry::Point2;
 use shared::map::OccupancyGrid;
 use shared::tour::Tour;
 use std::path::PathBuf;
@@ -67,31 +63,7 @@ pub fn run(
     let dev = cfg.out.join("dev");
     std::fs::create_dir_all(&dev).with_context(|| format!("cannot create {}", dev.display()))?;
     let robot_out = cfg.out.join("robot");
-    let map = Arc::new(grid.clone());
-    let start = start_pose(tour.dock, cfg.seed);
-    let mut world = World::new(
-        Arc::clone(&map),
-        tour,
-        start,
-        WorldParams {
-            seed: cfg.seed,
-            boxes: cfg.boxes,
-            footprint_radius_m: ROBOT_RADIUS_M,
-            ..WorldParams::default()
-        },
-    )
-    .context("cannot build the simulated store")?;
-    let mut crowd = Crowd::new(
-        grid,
-        CrowdParams {
-            people: cfg.people,
-            seed: cfg.seed ^ 0x9e37_79b9,
-            ..CrowdParams::default()
-        },
-        start.position(),
-    )
-    .context("cannot place the people")?;
-
+    let (mut world, mut crowd, _) = build_world(cfg, grid, tour)?;
     let lidar = Arc::new(Mutex::new(Utm30lx::new(
         Box::new(world.scene()),
         Instant::now(),
@@ -152,18 +124,12 @@ pub fn run(
         let dt = now.duration_since(last).as_secs_f64();
         last = now;
         let pps = lock(&motor)?.speeds();
-        world.step(dt, pps);
-        let robot = world.robot_pose();
-        let (v, _) = world.twist();
-        let vel = Point2::new(v * robot.theta.cos(), v * robot.theta.sin());
-        crowd.step(dt, robot.position(), ROBOT_RADIUS_M, vel);
-        people.clear();
-        people.extend(crowd.people().iter().map(|p| (p.position, p.radius_m)));
-        world.set_people(&people);
+        world.step(dt, pps)?;
+        step_people(&mut world, &mut crowd, dt, &mut people);
         lock(&lidar)?.set_scene(Box::new(world.scene()));
         if world.collisions() > collisions_seen {
             collisions_seen = world.collisions();
-            tracks.collisions.push(robot.position());
+            tracks.collisions.push(world.robot_pose().position());
         }
         let t = seconds(clock.now_ns());
         tracks.truth.push((t, world.robot_pose()));
@@ -208,7 +174,7 @@ pub fn run(
             .get("finished")
             .and_then(serde_json::Value::as_bool)
             .unwrap_or(false),
-        collisions: world.collisions(),
+        collisions: world.collisions() as u64,
         min_clearance_m: world.min_clearance_m(),
         skipped_m: num("skipped_m"),
         skipped_waypoints: num("skipped_waypoints") as usize,

@@ -172,6 +172,12 @@ impl Follower {
     /// The steering target: `lookahead_m` along the path from the robot's projection onto the
     /// current leg. `None` once finished.
     pub fn carrot(&self, pose: Pose2) -> Option<Point2> {
+        self.carrot_at(pose, self.params.lookahead_m)
+    }
+
+    /// The point `lookahead` metres along the path from the robot's projection onto the current
+    /// leg (the path's end if it is shorter).
+    pub fn carrot_at(&self, pose: Pose2, lookahead: f64) -> Option<Point2> {
         if self.finished() {
             return None;
         }
@@ -185,7 +191,7 @@ impl Follower {
             1.0
         };
         let mut from = a.lerp(b, t);
-        let mut to_go = self.params.lookahead_m;
+        let mut to_go = lookahead;
         let mut k = self.next;
         loop {
             let target = self.point(k);

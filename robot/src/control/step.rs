@@ -126,6 +126,10 @@ pub enum ControlError {
     EmptyTour,
 }
 
+/// How far the carrot may move past an obstacle: up to 3 m beyond the lookahead, in 0.25 m steps.
+const CARROT_STEPS: usize = 13;
+const CARROT_STRIDE_M: f64 = 0.25;
+
 /// Odometry poses of the last cycles, to read the pose at a scan's time.
 const ODOM_HISTORY: usize = 16;
 
@@ -295,10 +299,9 @@ impl Controller {
     }
 
     fn avoid(&mut self, pose: Pose2, dt: f64) -> (Mode, Twist) {
-        let Some(carrot) = self.follower.carrot(pose) else {
+        let Some(target) = self.steering_target(pose) else {
             return (Mode::Finished, Twist::default());
         };
-        let target = pose.inverse().transform_point(carrot);
         let side = match self.follower.leg() {
             Leg::Capture => ShelfSide::Right,
             Leg::Transit => ShelfSide::None,
@@ -309,6 +312,24 @@ impl Controller {
         } else {
             (Mode::Driving, out.cmd)
         }
+    }
+
+    /// The carrot in the robot frame. When an obstacle (a box, a person) stands on it, the
+    /// carrot moves further along the path until it is clear, so the avoidance steers around the
+    /// obstacle toward the path beyond instead of waiting in front of it.
+    fn steering_target(&self, pose: Pose2) -> Option<Point2> {
+        let to_robot = pose.inverse();
+        let base = self.config.follow.lookahead_m;
+        let clear = self.config.hl.robot_radius_m + self.config.hl.safety_margin_m;
+        let mut first = None;
+        for k in 0..CARROT_STEPS {
+            let carrot = to_robot.transform_point(self.follower.carrot_at(pose, base + k as f64 * CARROT_STRIDE_M)?);
+            first.get_or_insert(carrot);
+            if self.obstacles.iter().all(|o| o.dist(carrot) > clear) {
+                return Some(carrot);
+            }
+        }
+        first
     }
 
     fn wheel_speeds(&self, t: Twist) -> WheelSpeeds {
