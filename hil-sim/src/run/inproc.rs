@@ -34,6 +34,9 @@ pub fn control_config(cfg: &RunConfig) -> ControlConfig {
     c.amcl.recovery_alpha_slow = 0.0;
     c.amcl.recovery_alpha_fast = 0.0;
     c.hl.robot_radius_m = super::ROBOT_RADIUS_M;
+    c.hl.safety_margin_m = super::AVOID_MARGIN_M;
+    // Inside the inflation, so passing an obstacle at the kept distance never trips the stop.
+    c.hl.stop_distance_m = super::ROBOT_RADIUS_M + 0.6 * super::AVOID_MARGIN_M;
     c
 }
 

@@ -21,9 +21,11 @@ use shared::map::OccupancyGrid;
 use shared::tour::{SegmentMode, Tour};
 use std::path::{Path, PathBuf};
 
-/// The robot's footprint radius; tours are planned with a 5 cm margin on top.
+/// The robot's footprint radius. The avoidance keeps 5 cm on top of it, and tours are planned
+/// with 2 cm more, so the planned path is always one the avoidance accepts.
 pub const ROBOT_RADIUS_M: f64 = 0.25;
-pub const PLAN_RADIUS_M: f64 = 0.30;
+pub const AVOID_MARGIN_M: f64 = 0.05;
+pub const PLAN_RADIUS_M: f64 = 0.32;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Transport {

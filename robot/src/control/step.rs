@@ -126,6 +126,14 @@ pub enum ControlError {
     EmptyTour,
 }
 
+/// Blocked this long, the robot manoeuvres out (people usually move on sooner).
+const UNSTICK_AFTER_NS: u64 = 2_000_000_000;
+/// The manoeuvre's length: time to turn away and creep a few decimetres.
+const UNSTICK_FOR_NS: u64 = 4_000_000_000;
+/// It creeps out at this speed along a heading free for at least this distance.
+const UNSTICK_SPEED_MPS: f64 = 0.15;
+const UNSTICK_FREE_M: f64 = 0.5;
+
 /// How far the carrot may move past an obstacle: up to 3 m beyond the lookahead, in 0.25 m steps.
 const CARROT_STEPS: usize = 13;
 const CARROT_STRIDE_M: f64 = 0.25;
@@ -145,6 +153,9 @@ pub struct Controller {
     last_step_ns: u64,
     twist: Twist,
     mode: Mode,
+    /// Since when the avoidance has found no way forward (for the unsticking manoeuvre).
+    blocked_since: Option<u64>,
+    unsticking_until: Option<u64>,
     laser_points: Vec<Point2>,
     obstacles: Vec<Point2>,
 }
@@ -183,6 +194,8 @@ impl Controller {
             last_scan_ns: None,
             last_odom_ns: None,
             last_step_ns: now_ns,
+            blocked_since: None,
+            unsticking_until: None,
             twist: Twist::default(),
             mode: Mode::Driving,
             laser_points: Vec::with_capacity(capacity),
@@ -254,7 +267,7 @@ impl Controller {
         } else if let Some(reason) = self.safety_stop(input, &estimate.cov) {
             (Mode::Stopped(reason), Twist::default())
         } else {
-            self.avoid(pose, dt)
+            self.avoid(pose, dt, now)
         };
         if mode != self.mode {
             match (self.mode, mode) {
@@ -298,7 +311,7 @@ impl Controller {
         }
     }
 
-    fn avoid(&mut self, pose: Pose2, dt: f64) -> (Mode, Twist) {
+    fn avoid(&mut self, pose: Pose2, dt: f64, now: u64) -> (Mode, Twist) {
         let Some(target) = self.steering_target(pose) else {
             return (Mode::Finished, Twist::default());
         };
@@ -307,10 +320,62 @@ impl Controller {
             Leg::Transit => ShelfSide::None,
         };
         let out = self.hl.step(&self.obstacles, target, self.twist, dt, side);
-        if out.stop {
-            (Mode::Stopped(StopReason::Obstacle), out.cmd)
+        // Once started, the manoeuvre runs its course: handing back to the avoidance as soon as
+        // the obstacle leaves the front would only turn the robot back into it.
+        if let Some(until) = self.unsticking_until {
+            if now < until {
+                return (Mode::Driving, self.unstick(target, dt, out.stop));
+            }
+            self.unsticking_until = None;
+            self.blocked_since = None;
+        }
+        if !(out.blocked || out.stop) {
+            self.blocked_since = None;
+            return (Mode::Driving, out.cmd);
+        }
+        let since = *self.blocked_since.get_or_insert(now);
+        if now.saturating_sub(since) >= UNSTICK_AFTER_NS {
+            self.unsticking_until = Some(now + UNSTICK_FOR_NS);
+            return (Mode::Driving, self.unstick(target, dt, out.stop));
+        }
+        let mode = if out.stop {
+            Mode::Stopped(StopReason::Obstacle)
         } else {
-            (Mode::Driving, out.cmd)
+            Mode::Driving
+        };
+        (mode, out.cmd)
+    }
+
+    /// Stuck in front of something that does not move (a box, a shelf corner the path hugs):
+    /// turn toward the most open heading on the target's side and creep out along it, so the
+    /// avoidance gets a fresh start outside the obstacle's safety zone. Turning in place is safe
+    /// for a round footprint unless something already touches it; creeping only happens along a
+    /// heading free for a body length, and not while the emergency stop holds.
+    fn unstick(&self, target: Point2, dt: f64, stop: bool) -> Twist {
+        let p = self.hl.params();
+        let r = p.robot_radius_m;
+        if self.obstacles.iter().any(|o| o.x * o.x + o.y * o.y < r * r) {
+            return Twist::default();
+        }
+        let bearing = target.y.atan2(target.x);
+        let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
+        for (&a, &free) in self.hl.headings().iter().zip(self.hl.free_distances()) {
+            let score = free.min(UNSTICK_FREE_M * 2.0) + 0.5 * (a - bearing).cos();
+            if score > best.0 {
+                best = (score, a, free);
+            }
+        }
+        let (_, heading, free) = best;
+        let w_des = (heading / p.eta_s).clamp(-p.max_angular_radps, p.max_angular_radps);
+        let v_des = if !stop && heading.abs() < 0.25 && free >= UNSTICK_FREE_M {
+            UNSTICK_SPEED_MPS
+        } else {
+            0.0
+        };
+        let (dv, dw) = (p.max_accel_mps2 * dt, p.max_angular_accel_radps2 * dt);
+        Twist {
+            v_mps: v_des.clamp(self.twist.v_mps - dv, self.twist.v_mps + dv),
+            w_radps: w_des.clamp(self.twist.w_radps - dw, self.twist.w_radps + dw),
         }
     }
 
