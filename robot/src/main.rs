@@ -27,6 +27,8 @@ enum Command {
     Solve(robot::cmd::solve::Args),
     /// Connect to a device (laser or motor controller), print its identity and a few readings.
     Probe(robot::cmd::probe::Args),
+    /// Localize offline: run AMCL over a CARMEN log on a map and write the pose at every scan.
+    Localize(robot::cmd::localize::Args),
 }
 
 #[derive(Subcommand)]
@@ -43,5 +45,6 @@ fn main() -> Result<()> {
         Command::Plan(a) => robot::cmd::plan::run(a),
         Command::Solve(a) => robot::cmd::solve::run(a),
         Command::Probe(a) => robot::cmd::probe::run(a),
+        Command::Localize(a) => robot::cmd::localize::run(a),
     }
 }

@@ -1,5 +1,6 @@
 //! One module per `robot` subcommand: argument parsing and printing only; the work is elsewhere.
 
+pub mod localize;
 pub mod plan;
 pub mod probe;
 pub mod solve;

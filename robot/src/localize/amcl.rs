@@ -4,7 +4,7 @@
 
 use super::field::LikelihoodField;
 use super::kld::{required_particles, BinCounter};
-use super::motion::{standard_normals, OdometryMotion};
+use super::motion::{sin_cos, standard_normals, wrap_near, OdometryMotion};
 use super::{AmclError, AmclParams, BeamCombination, PoseEstimate};
 use crate::laser::LaserScan;
 use rand::{Rng, SeedableRng};
@@ -12,6 +12,13 @@ use rand_chacha::ChaCha8Rng;
 use shared::geometry::{wrap_angle, Point2, Pose2};
 use shared::map::{Cell, OccupancyGrid};
 use std::f64::consts::PI;
+
+/// Recovery injects random particles only once the fast average of the fit has fallen this
+/// share below the slow one. Scenery alone moves it by a few percent; a lost robot's fit drops
+/// by more than half. Without the dead band a trickle of random particles keeps being tried,
+/// and with a sharply peaked likelihood one that happens to fit a little better elsewhere (a
+/// corner looks like a corner) takes over the whole set.
+const MIN_INJECTION: f64 = 0.2;
 
 /// Most particles a filter may be asked for: far beyond what one core can update at 40 Hz.
 const MAX_PARTICLES_LIMIT: usize = 1_000_000;
@@ -39,9 +46,16 @@ pub struct Amcl {
     next_ths: Vec<f64>,
     scores: Vec<f64>,
     normals: Vec<f64>,
+    /// cos and sin of each particle's heading, filled by the sensor update for the estimate.
+    cos: Vec<f64>,
+    sin: Vec<f64>,
+    /// All weights equal (after an initialisation or a resampling): their logarithm is known.
+    uniform: bool,
     /// This scan's beam endpoints in the base frame, in field cells.
     beam_x: Vec<f32>,
     beam_y: Vec<f32>,
+    /// Scratch for their table indices.
+    beam_idx: Vec<u32>,
     bins: BinCounter,
     /// Odometry at the last filter update; `None` until the first after an initialisation.
     last_odom: Option<Pose2>,
@@ -87,8 +101,12 @@ impl Amcl {
             next_ths: vec![0.0; cap],
             scores: vec![0.0; cap],
             normals: vec![0.0; 3 * cap + 1],
+            cos: vec![0.0; cap],
+            sin: vec![0.0; cap],
+            uniform: true,
             beam_x: Vec::with_capacity(beams),
             beam_y: Vec::with_capacity(beams),
+            beam_idx: vec![0; beams],
             bins: BinCounter::new(cap),
             last_odom: None,
             updates_since_resample: 0,
@@ -158,6 +176,8 @@ impl Amcl {
         let beams = self.prepare_beams(scan);
         if beams > 0 {
             self.weigh(beams);
+        } else {
+            self.cache_headings();
         }
         self.estimate = self.weighted_estimate();
         if beams > 0 {
@@ -188,13 +208,17 @@ impl Amcl {
         (0..self.n).map(|i| (Pose2::new(self.xs[i], self.ys[i], self.ths[i]), self.ws[i]))
     }
 
-    /// How well the last scan fitted the map where the particles are: the per-beam likelihood
-    /// (a density in 1/m), averaged over beams and particles. For [`BeamCombination::LogProduct`]
-    /// it is the geometric mean over beams, `exp(Σ_i w_i · mean_j ln p_ij)`; for
-    /// [`BeamCombination::SumOfCubes`] the root mean cube, `(Σ_i w_i · mean_j p_ij³)^(1/3)`,
-    /// with `w_i` the weights before the scan. A scan that fits the map perfectly scores
-    /// near z_hit / (σ_hit·√(2π)); a robot lost in a featureless map near z_rand /
-    /// laser_max_range. 0 before the first update with a usable scan.
+    /// How well the last scan fitted the map where the filter believes the robot is: the
+    /// per-beam likelihood (a density in 1/m), averaged over beams and over the particles
+    /// weighted by the updated weights `w_i`. For [`BeamCombination::LogProduct`] it is the
+    /// geometric mean over beams, `exp(Σ_i w_i · mean_j ln p_ij)`; for
+    /// [`BeamCombination::SumOfCubes`] the root mean cube, `(Σ_i w_i · mean_j p_ij³)^(1/3)`.
+    /// A scan that fits the map perfectly scores near z_hit / (σ_hit·√(2π)); one that fits
+    /// nowhere near z_rand / laser_max_range. 0 before the first update with a usable scan.
+    ///
+    /// Recovery tracks this figure. It weighs particles after the update (Augmented MCL
+    /// averages the likelihood over the particles before it), so the badly fitting random
+    /// particles injected by recovery cannot drag it down and feed more injection.
     pub fn last_quality(&self) -> f64 {
         self.quality
     }
@@ -208,7 +232,15 @@ impl Amcl {
         self.w_slow = 0.0;
         self.w_fast = 0.0;
         self.quality = 0.0;
+        self.uniform = true;
+        self.cache_headings();
         self.estimate = self.weighted_estimate();
+    }
+
+    fn cache_headings(&mut self) {
+        for i in 0..self.n {
+            (self.sin[i], self.cos[i]) = sin_cos(self.ths[i]);
+        }
     }
 
     /// A pose uniformly over the free cells, any heading.
@@ -291,32 +323,39 @@ impl Amcl {
     fn weigh(&mut self, beams: usize) {
         let n = self.n;
         for i in 0..n {
-            let (gx, gy, c, s) = self.field.place(self.xs[i], self.ys[i], self.ths[i]);
-            let q = self.field.score(gx, gy, c, s, &self.beam_x, &self.beam_y);
+            let (s, c) = sin_cos(self.ths[i]);
+            (self.sin[i], self.cos[i]) = (s, c);
+            let placed = self.field.place(self.xs[i], self.ys[i], c, s);
+            let q = self
+                .field
+                .score(placed, &self.beam_x, &self.beam_y, &mut self.beam_idx);
             self.scores[i] = self.field.decode(q, beams);
         }
-        let per_beam = 1.0 / beams as f64;
-        let prior_mean: f64 = (0..n).map(|i| self.ws[i] * self.scores[i]).sum::<f64>() * per_beam;
         match self.params.beam_combination {
             BeamCombination::LogProduct => {
-                self.quality = prior_mean.exp();
+                let k = self.params.beam_exponent;
                 let mut best = f64::NEG_INFINITY;
                 for i in 0..n {
-                    let lw = self.ws[i].ln() + self.scores[i];
-                    self.scores[i] = lw;
+                    // Equal prior weights shift every log-weight alike: leave them out.
+                    let lw = if self.uniform {
+                        k * self.scores[i]
+                    } else {
+                        self.ws[i].ln() + k * self.scores[i]
+                    };
+                    self.ws[i] = lw;
                     best = best.max(lw);
                 }
-                for i in 0..n {
-                    self.ws[i] = (self.scores[i] - best).exp();
+                for w in &mut self.ws[..n] {
+                    *w = (*w - best).exp();
                 }
             }
             BeamCombination::SumOfCubes => {
-                self.quality = prior_mean.max(0.0).cbrt();
                 for i in 0..n {
                     self.ws[i] *= self.scores[i];
                 }
             }
         }
+        self.uniform = false;
         let total: f64 = self.ws[..n].iter().sum();
         if total > 0.0 && total.is_finite() {
             self.ws[..n].iter_mut().for_each(|w| *w /= total);
@@ -324,6 +363,11 @@ impl Amcl {
             let w = 1.0 / n as f64;
             self.ws[..n].iter_mut().for_each(|x| *x = w);
         }
+        let mean: f64 = (0..n).map(|i| self.ws[i] * self.scores[i]).sum::<f64>() / beams as f64;
+        self.quality = match self.params.beam_combination {
+            BeamCombination::LogProduct => mean.exp(),
+            BeamCombination::SumOfCubes => mean.max(0.0).cbrt(),
+        };
         let (slow, fast) = (
             self.params.recovery_alpha_slow,
             self.params.recovery_alpha_fast,
@@ -355,6 +399,7 @@ impl Amcl {
         } else {
             0.0
         };
+        let inject = if inject >= MIN_INJECTION { inject } else { 0.0 };
         let random =
             ((inject * total as f64 + self.rng.random::<f64>()).floor() as usize).min(total);
         let kept = total - random;
@@ -375,9 +420,11 @@ impl Amcl {
         self.n = total;
         let w = 1.0 / total as f64;
         self.ws[..total].iter_mut().for_each(|x| *x = w);
+        self.uniform = true;
     }
 
-    /// Weighted mean (circular for yaw) and covariance of the particles.
+    /// Weighted mean (circular for yaw) and covariance of the particles, whose heading cos/sin
+    /// must be cached.
     fn weighted_estimate(&self) -> PoseEstimate {
         let n = self.n;
         let (mut mx, mut my, mut mc, mut ms) = (0.0, 0.0, 0.0, 0.0);
@@ -385,8 +432,8 @@ impl Amcl {
             let w = self.ws[i];
             mx += w * self.xs[i];
             my += w * self.ys[i];
-            mc += w * self.ths[i].cos();
-            ms += w * self.ths[i].sin();
+            mc += w * self.cos[i];
+            ms += w * self.sin[i];
         }
         let yaw = ms.atan2(mc);
         let mut cov = [[0.0; 3]; 3];
@@ -395,7 +442,7 @@ impl Amcl {
             let d = [
                 self.xs[i] - mx,
                 self.ys[i] - my,
-                wrap_angle(self.ths[i] - yaw),
+                wrap_near(self.ths[i] - yaw),
             ];
             for (r, row) in cov.iter_mut().enumerate() {
                 for (c, v) in row.iter_mut().enumerate() {
@@ -487,6 +534,9 @@ fn check(p: &AmclParams) -> Result<(), AmclError> {
             "max_particles",
             &format!("must be between min_particles and {MAX_PARTICLES_LIMIT}"),
         );
+    }
+    if !(positive(p.beam_exponent) && p.beam_exponent <= 1.0) {
+        return bad("beam_exponent", "must be in (0, 1]");
     }
     if !positive(p.kld_err) {
         return bad("kld_err", "must be a positive number");

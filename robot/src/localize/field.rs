@@ -13,12 +13,20 @@ use image::{GrayImage, Luma};
 use shared::geometry::Pose2;
 use shared::map::{Cell, OccupancyGrid};
 
-/// Largest field we build: 2²⁸ cells (512 MiB of `u16`), far beyond any store map.
+/// Largest field we build: 2²⁸ cells (512 MiB of `u16`), far beyond any store map; indices
+/// fit a `u32`.
 const MAX_CELLS: usize = 1 << 28;
+/// Longest side: cell coordinates must stay below 2²³ for the rounding trick in `score`.
+const MAX_SIDE: usize = 1 << 22;
+/// 2²³: a float in [0, 2²³) plus this has the nearest integer in its low 23 bits.
+const ROUNDING: f32 = 8_388_608.0;
+const MANTISSA: u32 = 0x7F_FFFF;
 
 #[derive(Debug, Clone)]
 pub(crate) struct LikelihoodField {
-    width: usize,
+    /// Rows are `1 << shift` cells apart (the width rounded up to a power of two), so a cell's
+    /// index is a shift and an or: cheap in every SIMD width, unlike a 32-bit multiply.
+    shift: u32,
     values: Vec<u16>,
     /// A cell's term is `lo + step · value`.
     lo: f64,
@@ -31,6 +39,9 @@ pub(crate) struct LikelihoodField {
     /// Largest valid coordinate (in cells) along x and y, for clamping.
     max_x: f32,
     max_y: f32,
+    /// The CPU runs AVX2.
+    #[cfg(target_arch = "x86_64")]
+    avx2: bool,
 }
 
 /// The per-beam likelihood of an endpoint `d` metres from the nearest obstacle: a Gaussian
@@ -55,9 +66,10 @@ impl LikelihoodField {
         let res = grid.resolution();
         let margin = (p.likelihood_max_dist / res).ceil() as usize + 1;
         let (w, h) = (grid.width() + 2 * margin, grid.height() + 2 * margin);
-        let cells = w
+        let stride = w.next_power_of_two();
+        let cells = stride
             .checked_mul(h)
-            .filter(|&c| c <= MAX_CELLS && w <= u32::MAX as usize && h <= u32::MAX as usize)
+            .filter(|&c| c <= MAX_CELLS && w <= MAX_SIDE && h <= MAX_SIDE)
             .ok_or(AmclError::MapTooLarge(
                 grid.width().saturating_mul(grid.height()),
             ))?;
@@ -79,8 +91,9 @@ impl LikelihoodField {
                 0
             }
         };
-        let mut values = Vec::with_capacity(cells);
-        for px in sq.pixels() {
+        let far = quantise(term(p, p.likelihood_max_dist));
+        let mut values = vec![far; cells];
+        for (i, px) in sq.pixels().enumerate() {
             // Centre-to-centre distance less half a cell: distance to the obstacle cell's edge,
             // where a ray cast against the grid (or a real surface, on average) ends.
             let d = ((px.0[0].sqrt() - 0.5).max(0.0) * res).min(p.likelihood_max_dist);
@@ -89,10 +102,10 @@ impl LikelihoodField {
             } else {
                 p.likelihood_max_dist
             };
-            values.push(quantise(term(p, d)));
+            values[(i / w) * stride + i % w] = quantise(term(p, d));
         }
         Ok(Self {
-            width: w,
+            shift: stride.trailing_zeros(),
             values,
             lo,
             step,
@@ -102,19 +115,24 @@ impl LikelihoodField {
             margin: margin as f64,
             max_x: (w - 1) as f32,
             max_y: (h - 1) as f32,
+            #[cfg(target_arch = "x86_64")]
+            avx2: std::is_x86_feature_detected!("avx2"),
         })
     }
 
-    /// A base at map pose `(x, y, theta)` as field cells and the cosine and sine of its heading
-    /// in the field, ready for [`Self::score`].
+    /// A base at map position `(x, y)` with heading cos/sin `(c, s)` in field cells (shifted
+    /// by half a cell) and the cosine and sine of its heading in the field, ready for
+    /// [`Self::score`].
     #[inline]
-    pub(crate) fn place(&self, x: f64, y: f64, theta: f64) -> (f32, f32, f32, f32) {
+    pub(crate) fn place(&self, x: f64, y: f64, c: f64, s: f64) -> (f32, f32, f32, f32) {
         let (dx, dy) = (x - self.origin.x, y - self.origin.y);
         let (oc, os) = self.origin_cos_sin;
-        let gx = (oc * dx + os * dy) * self.inv_res + self.margin;
-        let gy = (-os * dx + oc * dy) * self.inv_res + self.margin;
-        let (s, c) = (theta - self.origin.theta).sin_cos();
-        (gx as f32, gy as f32, c as f32, s as f32)
+        // Less half a cell: `score` rounds to nearest, which is then the floor.
+        let gx = (oc * dx + os * dy) * self.inv_res + self.margin - 0.5;
+        let gy = (-os * dx + oc * dy) * self.inv_res + self.margin - 0.5;
+        // The heading less the origin's yaw.
+        let (fc, fs) = (c * oc + s * os, s * oc - c * os);
+        (gx as f32, gy as f32, fc as f32, fs as f32)
     }
 
     pub(crate) fn inv_res(&self) -> f64 {
@@ -122,18 +140,67 @@ impl LikelihoodField {
     }
 
     /// Sum of the quantised terms of the endpoints `(bx[j], by[j])` (base frame, in cells) seen
-    /// from a base at field cell `(gx, gy)` with heading cos/sin `(c, s)`.
+    /// from a base placed by [`Self::place`] at `(gx, gy)` with heading cos/sin `(c, s)`;
+    /// `idx` is scratch of at least as many entries.
+    ///
+    /// Two passes so the first vectorises: endpoint → clamped cell → table index with no
+    /// branch, no multiply and no saturating float-to-int cast (adding 2²³ to a float in [0, 2²³) leaves
+    /// the nearest integer in its mantissa; `place` shifts by half a cell so nearest is
+    /// floor), then the table reads.
+    /// Sum of the quantised terms of the endpoints `(bx[j], by[j])` (base frame, in cells) seen
+    /// from a base placed by [`Self::place`] at `(gx, gy)` with heading cos/sin `(c, s)`;
+    /// `idx` is scratch of at least as many entries. Runs the AVX2 build of the same code where
+    /// the CPU has it (identical results: no fused multiply-add either way).
     #[inline]
-    pub(crate) fn score(&self, gx: f32, gy: f32, c: f32, s: f32, bx: &[f32], by: &[f32]) -> u32 {
-        let mut acc = 0u32;
-        for (&x, &y) in bx.iter().zip(by) {
-            // `max` first: it also maps NaN to 0, so the cast below is always in range.
-            let ex = (gx + c * x - s * y).max(0.0).min(self.max_x);
-            let ey = (gy + s * x + c * y).max(0.0).min(self.max_y);
-            let i = ey as usize * self.width + ex as usize;
-            acc += u32::from(self.values[i]);
+    pub(crate) fn score(
+        &self,
+        placed: (f32, f32, f32, f32),
+        bx: &[f32],
+        by: &[f32],
+        idx: &mut [u32],
+    ) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where `is_x86_feature_detected!("avx2")` said so.
+            return unsafe { self.score_avx2(placed, bx, by, idx) };
         }
-        acc
+        self.score_portable(placed, bx, by, idx)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn score_avx2(
+        &self,
+        placed: (f32, f32, f32, f32),
+        bx: &[f32],
+        by: &[f32],
+        idx: &mut [u32],
+    ) -> u32 {
+        self.score_portable(placed, bx, by, idx)
+    }
+
+    #[inline(always)]
+    fn score_portable(
+        &self,
+        (gx, gy, c, s): (f32, f32, f32, f32),
+        bx: &[f32],
+        by: &[f32],
+        idx: &mut [u32],
+    ) -> u32 {
+        let n = bx.len().min(by.len()).min(idx.len());
+        let (shift, mx, my) = (self.shift, self.max_x, self.max_y);
+        for ((i, &x), &y) in idx[..n].iter_mut().zip(&bx[..n]).zip(&by[..n]) {
+            // `max` first: it also maps NaN to 0.
+            let ex = (gx + c * x - s * y).max(0.0).min(mx);
+            let ey = (gy + s * x + c * y).max(0.0).min(my);
+            let cx = (ex + ROUNDING).to_bits() & MANTISSA;
+            let cy = (ey + ROUNDING).to_bits() & MANTISSA;
+            *i = (cy << shift) | cx;
+        }
+        idx[..n]
+            .iter()
+            .map(|&i| u32::from(self.values[i as usize]))
+            .sum()
     }
 
     /// The summed term of `n` beams whose quantised values add up to `q`.
@@ -149,8 +216,7 @@ mod tests {
 
     /// The term for an endpoint at map point `p`.
     fn term_at(f: &LikelihoodField, p: Point2) -> f64 {
-        let (gx, gy, c, s) = f.place(p.x, p.y, 0.0);
-        let q = f.score(gx, gy, c, s, &[0.0], &[0.0]);
+        let q = f.score(f.place(p.x, p.y, 1.0, 0.0), &[0.0], &[0.0], &mut [0]);
         f.decode(q, 1)
     }
 
@@ -181,7 +247,7 @@ mod tests {
         ] {
             assert!((term_at(&f, q) - far).abs() < 1e-3, "{q:?}");
         }
-        assert!(f.values.len() >= (100 + 40) * (60 + 40));
+        assert!(f.values.len() >= 256 * (60 + 40));
     }
 
     #[test]
@@ -191,9 +257,9 @@ mod tests {
         let f = LikelihoodField::new(&g, &p).unwrap();
         // Base at (1.0, 3.0) facing +x: a beam 0.52 m ahead ends in the wall, one 0.375 m ahead
         // 0.125 m short of it; a NaN endpoint reads a corner cell, far from the wall.
-        let (gx, gy, c, s) = f.place(1.0, 3.0, 0.0);
         let r = f.inv_res() as f32;
-        let q = f.score(gx, gy, c, s, &[0.52 * r, 0.375 * r, f32::NAN], &[0.0; 3]);
+        let (bx, by) = ([0.52 * r, 0.375 * r, f32::NAN], [0.0; 3]);
+        let q = f.score(f.place(1.0, 3.0, 1.0, 0.0), &bx, &by, &mut [0; 3]);
         let want = beam_likelihood(&p, 0.0).ln()
             + beam_likelihood(&p, 0.125).ln()
             + beam_likelihood(&p, p.likelihood_max_dist).ln();

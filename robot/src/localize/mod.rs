@@ -71,6 +71,12 @@ pub struct AmclParams {
     pub laser_pose: Pose2,
     /// How beams combine into a weight.
     pub beam_combination: BeamCombination,
+    /// With [`BeamCombination::LogProduct`], the scan's log-likelihood is scaled by this (each
+    /// beam's likelihood raised to this power): neighbouring beams share map errors, so 60 of
+    /// them carry less evidence than 60 independent ones, and full weight makes the particle
+    /// weights so uneven that resampling collapses the set onto a few particles even where
+    /// the scan cannot tell poses apart.
+    pub beam_exponent: f64,
 }
 
 impl Default for AmclParams {
@@ -94,6 +100,7 @@ impl Default for AmclParams {
             recovery_alpha_fast: 0.1,
             laser_pose: Pose2::new(0.20, 0.0, 0.0),
             beam_combination: BeamCombination::LogProduct,
+            beam_exponent: 0.1,
         }
     }
 }

@@ -60,11 +60,11 @@ impl OdometryMotion {
         let rot1 = self.rot1 + noise[0];
         let trans = self.trans + noise[1];
         let rot2 = self.rot2 + noise[2];
-        let (s, c) = (pose.theta + rot1).sin_cos();
+        let (s, c) = sin_cos(pose.theta + rot1);
         Pose2::new(
             pose.x + trans * c,
             pose.y + trans * s,
-            wrap_angle(pose.theta + rot1 + rot2),
+            wrap_near(pose.theta + rot1 + rot2),
         )
     }
 
@@ -74,6 +74,55 @@ impl OdometryMotion {
         let mut n = [0.0; 4];
         standard_normals(rng, &mut n);
         self.apply(pose, [sd[0] * n[0], sd[1] * n[1], sd[2] * n[2]])
+    }
+}
+
+/// [`wrap_angle`] for angles within a few turns of the range, without its `fmod`.
+#[inline]
+pub(crate) fn wrap_near(a: f64) -> f64 {
+    if a > -PI && a <= PI {
+        a
+    } else if a > PI && a <= 3.0 * PI {
+        a - 2.0 * PI
+    } else if a > -3.0 * PI && a <= -PI {
+        a + 2.0 * PI
+    } else {
+        wrap_angle(a)
+    }
+}
+
+/// `(sin x, cos x)` to about 1e-14 for the angles a filter sees (|x| up to a few turns),
+/// several times faster than libm's: reduction by π/2 in two parts (fdlibm's `pio2_1`,
+/// `pio2_1t`) and Taylor polynomials on [−π/4, π/4], whose first dropped terms are below
+/// 2e-14 there.
+#[inline]
+pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
+    const PIO2_HI: f64 = 1.570_796_326_734_125_6;
+    const PIO2_LO: f64 = 6.077_100_506_506_192e-11;
+    // Round to nearest by adding 1.5·2⁵²: `f64::round` is a libm call on baseline x86-64.
+    const SHIFTER: f64 = 6_755_399_441_055_744.0;
+    let k = (x * std::f64::consts::FRAC_2_PI + SHIFTER) - SHIFTER;
+    let r = (x - k * PIO2_HI) - k * PIO2_LO;
+    let r2 = r * r;
+    let s = r
+        * (1.0
+            + r2 * (-1.0 / 6.0
+                + r2 * (1.0 / 120.0
+                    + r2 * (-1.0 / 5040.0
+                        + r2 * (1.0 / 362_880.0
+                            + r2 * (-1.0 / 39_916_800.0 + r2 * (1.0 / 6_227_020_800.0)))))));
+    let c = 1.0
+        + r2 * (-0.5
+            + r2 * (1.0 / 24.0
+                + r2 * (-1.0 / 720.0
+                    + r2 * (1.0 / 40_320.0
+                        + r2 * (-1.0 / 3_628_800.0
+                            + r2 * (1.0 / 479_001_600.0 - r2 * (1.0 / 87_178_291_200.0)))))));
+    match (k as i64) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
     }
 }
 
@@ -118,6 +167,17 @@ mod tests {
         assert!((sample_std(&v) - 1.0).abs() < 0.01);
         let within = v.iter().filter(|x| x.abs() < 1.0).count() as f64 / v.len() as f64;
         assert!((within - 0.6827).abs() < 0.005, "{within}");
+    }
+
+    #[test]
+    fn fast_sin_cos_matches_libm() {
+        let mut worst = 0.0f64;
+        for k in -200_000..=200_000 {
+            let x = f64::from(k) * 1e-4 + 1e-7;
+            let (s, c) = sin_cos(x);
+            worst = worst.max((s - x.sin()).abs()).max((c - x.cos()).abs());
+        }
+        assert!(worst < 1e-13, "{worst}");
     }
 
     #[test]
