@@ -29,6 +29,8 @@ enum Command {
     Probe(robot::cmd::probe::Args),
     /// Drive a tour on the laser and motor controller: localize, follow, avoid; record the run.
     Drive(robot::cmd::drive::Args),
+    /// Localize offline: run AMCL over a CARMEN log on a map and write the pose at every scan.
+    Localize(robot::cmd::localize::Args),
 }
 
 #[derive(Subcommand)]
@@ -46,5 +48,6 @@ fn main() -> Result<()> {
         Command::Solve(a) => robot::cmd::solve::run(a),
         Command::Probe(a) => robot::cmd::probe::run(a),
         Command::Drive(a) => robot::cmd::drive::run(a),
+        Command::Localize(a) => robot::cmd::localize::run(a),
     }
 }

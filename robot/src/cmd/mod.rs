@@ -1,6 +1,7 @@
 //! One module per `robot` subcommand: argument parsing and printing only; the work is elsewhere.
 
 pub mod drive;
+pub mod localize;
 pub mod plan;
 pub mod probe;
 pub mod solve;
