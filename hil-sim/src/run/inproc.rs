@@ -31,8 +31,6 @@ const TRACK_EVERY_NS: u64 = 500_000_000;
 pub fn control_config(cfg: &RunConfig) -> ControlConfig {
     let mut c = cfg.control.clone().unwrap_or_default();
     c.hl.max_speed_mps = cfg.speed_mps;
-    c.amcl.recovery_alpha_slow = 0.0;
-    c.amcl.recovery_alpha_fast = 0.0;
     c.hl.robot_radius_m = super::ROBOT_RADIUS_M;
     c.hl.safety_margin_m = super::AVOID_MARGIN_M;
     // Inside the inflation, so passing an obstacle at the kept distance never trips the stop.

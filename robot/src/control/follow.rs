@@ -31,7 +31,7 @@ impl Default for FollowParams {
         Self {
             reach_m: 0.15,
             pass_m: 1.0,
-            lookahead_m: 0.5,
+            lookahead_m: 0.35,
             finish_m: 0.25,
             skip_after_s: 25.0,
             progress_m: 0.05,

@@ -49,8 +49,13 @@ impl Default for ControlConfig {
             laser_pose,
             follow: FollowParams::default(),
             hl: HlParams::default(),
+            // The tour starts at the dock with a known pose, so random-particle recovery stays off:
+            // measured in the simulated store, a shopper filling the scan made the injected
+            // particles win and the estimate jump metres (ROS1 amcl ships with it off too).
             amcl: AmclParams {
                 laser_pose,
+                recovery_alpha_slow: 0.0,
+                recovery_alpha_fast: 0.0,
                 ..AmclParams::default()
             },
             init_sigma: [0.05, 0.05, 2f64.to_radians()],
