@@ -43,7 +43,10 @@ fn main() {
     );
     for (name, control) in [
         ("2000 particles x 60 beams, every scan + HL", pinned),
-        ("robot default (KLD 500-2000, gated) + HL", ControlConfig::default()),
+        (
+            "robot default (KLD 500-2000, gated) + HL",
+            ControlConfig::default(),
+        ),
     ] {
         let cfg = RunConfig {
             map: map.clone(),

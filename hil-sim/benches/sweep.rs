@@ -53,8 +53,18 @@ fn main() {
         .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/sweep"));
     println!(
         "{:<24} {:>5} {:>4} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
-        "map", "runs", "fin", "coll", "cov_min", "rmse_max", "rmse_avg", "hdg_max", "p99_ms",
-        "misses", "len%min", "len%max"
+        "map",
+        "runs",
+        "fin",
+        "coll",
+        "cov_min",
+        "rmse_max",
+        "rmse_avg",
+        "hdg_max",
+        "p99_ms",
+        "misses",
+        "len%min",
+        "len%max"
     );
     for (name, yaml) in maps() {
         // Plan once per map; runs share the tour.

@@ -3,5 +3,5 @@
 
 pub mod fakes;
 pub mod render;
-pub mod world;
 pub mod run;
+pub mod world;

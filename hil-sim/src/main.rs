@@ -95,7 +95,11 @@ fn run_tour(a: RunArgs) -> Result<()> {
         "{} in {:.1} s: collisions {}, min clearance {:.3} m, loc rmse {:.3} m (max {:.3}), \
          heading rmse {:.2} deg, coverage {:.3}, skipped {:.2} m, driven {:.1} m of {:.1} m \
          planned ({:+.2} %), loop p50 {:.3} ms p99 {:.3} ms, {} deadline misses",
-        if r.finished { "finished" } else { "NOT finished" },
+        if r.finished {
+            "finished"
+        } else {
+            "NOT finished"
+        },
         r.duration_s,
         r.collisions,
         r.min_clearance_m,

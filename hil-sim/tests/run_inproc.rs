@@ -49,7 +49,11 @@ fn a_tour_with_people_and_boxes_is_driven_safely_and_repeatably() {
     assert!(a.min_clearance_m > 0.0);
     assert!(a.coverage >= 0.93, "coverage {}", a.coverage);
     assert!(a.loc_rmse_m <= 0.05, "loc rmse {}", a.loc_rmse_m);
-    assert!(a.heading_rmse_deg <= 2.0, "heading rmse {}", a.heading_rmse_deg);
+    assert!(
+        a.heading_rmse_deg <= 2.0,
+        "heading rmse {}",
+        a.heading_rmse_deg
+    );
     assert!(a.planned_length_m > 20.0);
     assert!(
         a.driven_vs_planned_pct.abs() <= 10.0,
@@ -82,7 +86,10 @@ fn a_tour_with_people_and_boxes_is_driven_safely_and_repeatably() {
         assert!(report.get(key).is_some(), "report.json lacks {key}");
     }
     let carmen = std::fs::read_to_string(dir.path().join("a.carmen")).unwrap();
-    let scans = carmen.lines().filter(|l| l.starts_with("ROBOTLASER1")).count();
+    let scans = carmen
+        .lines()
+        .filter(|l| l.starts_with("ROBOTLASER1"))
+        .count();
     assert!(scans as f64 >= a.duration_s * 35.0, "{scans} scans");
 
     // Same seed, same run: everything but the wall-clock timing is identical.

@@ -88,9 +88,11 @@ impl World {
         let (l, r) = (out.wheels.left_mps * dt, out.wheels.right_mps * dt);
         let ds = 0.5 * (l + r);
         let dth = (r - l) / cfg.wheels.wheel_base_m;
-        self.pose = self
-            .pose
-            .compose(Pose2::new(ds * (0.5 * dth).cos(), ds * (0.5 * dth).sin(), dth));
+        self.pose = self.pose.compose(Pose2::new(
+            ds * (0.5 * dth).cos(),
+            ds * (0.5 * dth).sin(),
+            dth,
+        ));
         let k = cfg.wheels.metres_per_count();
         self.counts[0] += l / k;
         self.counts[1] += r / k;
@@ -120,7 +122,11 @@ impl World {
 
 /// Runs up to `cycles`; `feed_scans` false starves the laser input; cycles in `fault` report a
 /// device fault.
-fn drive(cycles: u64, feed_scans: bool, fault: Option<std::ops::Range<u64>>) -> (Vec<CycleOutput>, World) {
+fn drive(
+    cycles: u64,
+    feed_scans: bool,
+    fault: Option<std::ops::Range<u64>>,
+) -> (Vec<CycleOutput>, World) {
     let grid = room();
     let tour = tour();
     let cfg = ControlConfig::default();
@@ -158,7 +164,11 @@ fn drives_the_tour_to_the_end_and_back_to_the_dock() {
     let (outs, w) = drive(40 * 120, true, None);
     let last = outs.last().unwrap();
     assert_eq!(last.mode, Mode::Finished, "not finished in 120 s");
-    assert!(w.pose.position().dist(Point2::new(1.5, 2.5)) < 0.3, "{:?}", w.pose);
+    assert!(
+        w.pose.position().dist(Point2::new(1.5, 2.5)) < 0.3,
+        "{:?}",
+        w.pose
+    );
     let reached = outs
         .iter()
         .flat_map(|o| o.events.iter())

@@ -1,5 +1,5 @@
 //! The real `robot` binary against the fake laser and motor controller on pseudo-terminals, in
-//! real time, for over a minute in a store with people and a box: the hardware-in-the-loop run
+//! real time, for over a minute in a store with people walking about: the hardware-in-the-loop run
 //! an engineer does before taking a build to a store.
 
 use hil_sim::run::{run, RunConfig, Transport};
@@ -21,8 +21,8 @@ fn robot_binary_drives_a_minute_over_ptys() {
         map,
         tour: None,
         seed: 11,
-        people: 2,
-        boxes: 1,
+        people: 3,
+        boxes: 0,
         transport: Transport::Pty,
         out: dir.path().join("run"),
         carmen: None,
@@ -36,10 +36,22 @@ fn robot_binary_drives_a_minute_over_ptys() {
     assert!(r.duration_s >= 60.0 || r.finished, "ran {} s", r.duration_s);
     assert_eq!(r.collisions, 0);
     assert!(r.loc_rmse_m <= 0.05, "loc rmse {}", r.loc_rmse_m);
-    assert!(r.heading_rmse_deg <= 2.0, "heading rmse {}", r.heading_rmse_deg);
+    assert!(
+        r.heading_rmse_deg <= 2.0,
+        "heading rmse {}",
+        r.heading_rmse_deg
+    );
     // Real time on a shared 2-core machine: nearly every 25 ms cycle ran, few overran.
-    assert!(r.cycles as f64 >= 0.9 * 40.0 * r.duration_s, "{} cycles", r.cycles);
-    assert!(r.deadline_misses as f64 <= 0.01 * r.cycles as f64, "{} misses", r.deadline_misses);
+    assert!(
+        r.cycles as f64 >= 0.9 * 40.0 * r.duration_s,
+        "{} cycles",
+        r.cycles
+    );
+    assert!(
+        r.deadline_misses as f64 <= 0.01 * r.cycles as f64,
+        "{} misses",
+        r.deadline_misses
+    );
     assert!(r.driven_length_m > 20.0, "drove {} m", r.driven_length_m);
     let robot = cfg.out.join("robot");
     for f in ["poses.tsv", "events.tsv", "summary.json"] {

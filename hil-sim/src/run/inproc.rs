@@ -11,9 +11,9 @@ use crate::fakes::runner::{FakeDevice, Injector};
 use crate::fakes::utm30lx::Utm30lx;
 use crate::world::boxes::BoxObstacle;
 use anyhow::{Context, Result};
-use robot::control::step::{ControlConfig, Controller, CycleInput, Event, Mode, StopReason};
 use robot::control::live::CycleSink;
 use robot::control::record::TsvRecorder;
+use robot::control::step::{ControlConfig, Controller, CycleInput, Event, Mode, StopReason};
 use robot::control::timing::LoopTiming;
 use robot::laser::LaserScan;
 use robot::localize::carmen::CarmenWriter;
@@ -31,10 +31,6 @@ const TRACK_EVERY_NS: u64 = 500_000_000;
 pub fn control_config(cfg: &RunConfig) -> ControlConfig {
     let mut c = cfg.control.clone().unwrap_or_default();
     c.hl.max_speed_mps = cfg.speed_mps;
-    c.hl.robot_radius_m = super::ROBOT_RADIUS_M;
-    c.hl.safety_margin_m = super::AVOID_MARGIN_M;
-    // Inside the inflation, so passing an obstacle at the kept distance never trips the stop.
-    c.hl.stop_distance_m = super::ROBOT_RADIUS_M + 0.6 * super::AVOID_MARGIN_M;
     c
 }
 
@@ -82,9 +78,9 @@ pub fn run(
         .with_context(|| format!("cannot create {}", robot_dir.display()))?;
     let create = |name: &str| -> Result<BufWriter<std::fs::File>> {
         let p = robot_dir.join(name);
-        Ok(BufWriter::new(
-            std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?,
-        ))
+        Ok(BufWriter::new(std::fs::File::create(&p).with_context(
+            || format!("cannot create {}", p.display()),
+        )?))
     };
     let mut recorder = TsvRecorder::new(create("poses.tsv")?, create("events.tsv")?);
     let limit_ns = (time_limit_s(cfg, tour) * 1e9) as u64;
@@ -109,7 +105,7 @@ pub fn run(
         idle.clear();
         motor.tick(now, &mut motor_inj, &mut idle);
         world.step(TICK_NS as f64 * 1e-9, motor.speeds())?;
-        if (t / TICK_NS) % CROWD_EVERY == 0 {
+        if (t / TICK_NS).is_multiple_of(CROWD_EVERY) {
             let dt = (CROWD_EVERY * TICK_NS) as f64 * 1e-9;
             step_people(&mut world, &mut crowd, dt, &mut people);
         }
@@ -121,7 +117,7 @@ pub fn run(
         if lidar_host.poll(&mut lidar, now, &mut lidar_inj, &mut scan) {
             fresh = true;
         }
-        if t % period != 0 {
+        if !t.is_multiple_of(period) {
             continue;
         }
         let encoders = motor_host
@@ -163,7 +159,7 @@ pub fn run(
             truth,
             estimate: out.pose,
         });
-        if t % TRACK_EVERY_NS == 0 {
+        if t.is_multiple_of(TRACK_EVERY_NS) {
             for (track, p) in tracks.people.iter_mut().zip(crowd.people()) {
                 track.push(p.position);
             }

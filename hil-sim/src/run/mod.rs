@@ -21,11 +21,10 @@ use shared::map::OccupancyGrid;
 use shared::tour::{SegmentMode, Tour};
 use std::path::{Path, PathBuf};
 
-/// The robot's footprint radius. The avoidance keeps 5 cm on top of it, and tours are planned
-/// with 2 cm more, so the planned path is always one the avoidance accepts.
-pub const ROBOT_RADIUS_M: f64 = 0.25;
-pub const AVOID_MARGIN_M: f64 = 0.05;
-pub const PLAN_RADIUS_M: f64 = 0.32;
+/// The simulated robot is the real one's footprint; tours are planned with 2 cm more clearance
+/// than the avoidance keeps, so the planned path is always one it accepts.
+pub const ROBOT_RADIUS_M: f64 = robot::control::step::ROBOT_RADIUS_M;
+pub const PLAN_RADIUS_M: f64 = ROBOT_RADIUS_M + robot::control::step::AVOID_MARGIN_M + 0.02;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Transport {
@@ -199,7 +198,12 @@ pub fn build_world(
 }
 
 /// Moves the people one step around the robot and shows them to the world.
-pub fn step_people(world: &mut World, crowd: &mut Crowd, dt: f64, scratch: &mut Vec<(Point2, f64)>) {
+pub fn step_people(
+    world: &mut World,
+    crowd: &mut Crowd,
+    dt: f64,
+    scratch: &mut Vec<(Point2, f64)>,
+) {
     let robot = world.robot_pose();
     let v = world.body().twist().v_mps;
     let vel = Point2::new(v * robot.theta.cos(), v * robot.theta.sin());
@@ -238,12 +242,7 @@ pub fn time_limit_s(cfg: &RunConfig, tour: &Tour) -> f64 {
 }
 
 /// Builds the scored part of the report from the tracks.
-pub fn score(
-    cfg: &RunConfig,
-    tour: &Tour,
-    tracks: &Tracks,
-    samples: &[score::Sample],
-) -> Report {
+pub fn score(cfg: &RunConfig, tour: &Tour, tracks: &Tracks, samples: &[score::Sample]) -> Report {
     let truth: Vec<Pose2> = tracks.truth.iter().map(|(_, p)| *p).collect();
     let loc = score::localization_error(samples);
     let (coverage, uncovered_m) = score::coverage(tour, &truth);

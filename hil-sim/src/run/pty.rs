@@ -30,9 +30,7 @@ fn robot_binary(cfg: &RunConfig) -> Result<PathBuf> {
         return Ok(p.clone());
     }
     let exe = std::env::current_exe().context("cannot locate this executable")?;
-    let dir = exe
-        .parent()
-        .context("this executable has no directory")?;
+    let dir = exe.parent().context("this executable has no directory")?;
     // Test binaries live one level down, in deps/.
     for candidate in [dir.join("robot"), dir.join("../robot")] {
         if candidate.is_file() {
@@ -167,7 +165,12 @@ pub fn run(
             .with_context(|| format!("cannot read {}", summary_path.display()))?,
     )
     .with_context(|| format!("{} is not JSON", summary_path.display()))?;
-    let num = |k: &str| summary.get(k).and_then(serde_json::Value::as_f64).unwrap_or(0.0);
+    let num = |k: &str| {
+        summary
+            .get(k)
+            .and_then(serde_json::Value::as_f64)
+            .unwrap_or(0.0)
+    };
     let events = std::fs::read_to_string(robot_out.join("events.tsv")).unwrap_or_default();
     let report = Report {
         finished: summary

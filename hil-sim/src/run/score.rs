@@ -159,7 +159,10 @@ mod tests {
         assert!((coverage(&t, &along(0.1, 0.0, 2.0)).0 - 1.0).abs() < 1e-9);
         // Half the segment driven.
         let (c, missed) = coverage(&t, &along(0.0, 0.0, 1.0));
-        assert!((c - 0.5).abs() < 0.03 && (missed - 1.0).abs() < 0.06, "{c} {missed}");
+        assert!(
+            (c - 0.5).abs() < 0.03 && (missed - 1.0).abs() < 0.06,
+            "{c} {missed}"
+        );
         // Too far off, or the wrong way round.
         assert!(coverage(&t, &along(0.2, 0.0, 2.0)).0 < 0.01);
         assert!(coverage(&t, &along(0.0, std::f64::consts::PI, 2.0)).0 < 0.01);
@@ -183,7 +186,10 @@ mod tests {
         assert!((e.rmse_m - (0.0025f64 / 2.0).sqrt()).abs() < 1e-12);
         assert!((e.max_m - 0.05).abs() < 1e-12);
         assert!((e.heading_rmse_deg - 0.01f64.to_degrees()).abs() < 1e-9);
-        let track = [(0.0, Pose2::new(0.0, 0.0, 0.0)), (1.0, Pose2::new(1.0, 2.0, 0.5))];
+        let track = [
+            (0.0, Pose2::new(0.0, 0.0, 0.0)),
+            (1.0, Pose2::new(1.0, 2.0, 0.5)),
+        ];
         let p = truth_at(&track, 0.25).unwrap();
         assert!((p.x - 0.25).abs() < 1e-12 && (p.y - 0.5).abs() < 1e-12);
         assert_eq!(truth_at(&track, 5.0), Some(track[1].1));

@@ -78,9 +78,9 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let create = |name: &str| -> Result<BufWriter<std::fs::File>> {
         let p = args.out.join(name);
-        Ok(BufWriter::new(
-            std::fs::File::create(&p).with_context(|| format!("cannot create {}", p.display()))?,
-        ))
+        Ok(BufWriter::new(std::fs::File::create(&p).with_context(
+            || format!("cannot create {}", p.display()),
+        )?))
     };
     let mut recorder = TsvRecorder::new(create("poses.tsv")?, create("events.tsv")?);
     let mut timing = LoopTiming::new(controller.config().period_ns);
@@ -102,7 +102,11 @@ pub fn run(args: Args) -> Result<()> {
     write_summary(&args, &controller, &summary, &timing)?;
     eprintln!(
         "robot drive: {} after {:.1} s, {} cycles, p99 {:.2} ms, {} deadline misses",
-        if summary.finished { "finished" } else { "stopped" },
+        if summary.finished {
+            "finished"
+        } else {
+            "stopped"
+        },
         summary.duration_s,
         timing.cycles(),
         timing.quantile_ms(0.99),

@@ -306,6 +306,9 @@ mod tests {
         assert!((c.x - 0.6).abs() < 1e-9 && c.y.abs() < 1e-9, "{c:?}");
         // Near the corner the carrot turns it.
         let c = f.carrot(Pose2::new(0.25, 0.0, 0.0)).unwrap();
-        assert!((c.x - 0.6).abs() < 1e-9 && (c.y - 0.15).abs() < 1e-9, "{c:?}");
+        assert!(
+            (c.x - 0.6).abs() < 1e-9 && (c.y - 0.15).abs() < 1e-9,
+            "{c:?}"
+        );
     }
 }

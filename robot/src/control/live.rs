@@ -51,13 +51,11 @@ pub fn to_laser_scan(scan: &Scan, stamp_ns: u64, range_max_m: f64, out: &mut Las
         _ => 0.0,
     };
     out.ranges.clear();
-    out.ranges.extend(scan.beams.iter().map(|b| {
-        if b.valid {
-            b.range_m as f32
-        } else {
-            f32::NAN
-        }
-    }));
+    out.ranges.extend(
+        scan.beams
+            .iter()
+            .map(|b| if b.valid { b.range_m as f32 } else { f32::NAN }),
+    );
 }
 
 /// Runs the tour until it finishes or `stop` is set; the motors are stopped on the way out.
@@ -81,7 +79,11 @@ where
     // UTM-30LX maximum range.
     let range_max = 30.0;
     let reader = {
-        let (slot, errors, quit) = (Arc::clone(&slot), Arc::clone(&lidar_errors), Arc::clone(&quit));
+        let (slot, errors, quit) = (
+            Arc::clone(&slot),
+            Arc::clone(&lidar_errors),
+            Arc::clone(&quit),
+        );
         std::thread::spawn(move || {
             while !quit.load(Ordering::Relaxed) {
                 match lidar.next_scan() {

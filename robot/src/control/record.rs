@@ -78,9 +78,11 @@ impl<W: Write> TsvRecorder<W> {
                 Event::Waypoint(FollowEvent::Finished) => {
                     writeln!(self.events, "{now_ns}\tfinished")?
                 }
-                Event::Stopped(r) => {
-                    writeln!(self.events, "{now_ns}\tstopped\t{}", mode_name(Mode::Stopped(*r)))?
-                }
+                Event::Stopped(r) => writeln!(
+                    self.events,
+                    "{now_ns}\tstopped\t{}",
+                    mode_name(Mode::Stopped(*r))
+                )?,
                 Event::Resumed => writeln!(self.events, "{now_ns}\tresumed")?,
             }
         }

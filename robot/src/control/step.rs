@@ -48,7 +48,13 @@ impl Default for ControlConfig {
             wheels: NOMINAL_WHEELS,
             laser_pose,
             follow: FollowParams::default(),
-            hl: HlParams::default(),
+            hl: HlParams {
+                robot_radius_m: ROBOT_RADIUS_M,
+                safety_margin_m: AVOID_MARGIN_M,
+                // Inside the inflation, so passing an obstacle at the kept distance never trips it.
+                stop_distance_m: ROBOT_RADIUS_M + 0.6 * AVOID_MARGIN_M,
+                ..HlParams::default()
+            },
             // The tour starts at the dock with a known pose, so random-particle recovery stays off:
             // measured in the simulated store, a shopper filling the scan made the injected
             // particles win and the estimate jump metres (ROS1 amcl ships with it off too).
@@ -64,6 +70,13 @@ impl Default for ControlConfig {
         }
     }
 }
+
+/// The platform's footprint: a disc of this radius (the planner's default robot radius).
+pub const ROBOT_RADIUS_M: f64 = 0.25;
+/// What the avoidance keeps on top of the radius. Tours must be planned with at least
+/// `ROBOT_RADIUS_M + AVOID_MARGIN_M` of clearance, or the avoidance refuses the planned path
+/// where it hugs a shelf.
+pub const AVOID_MARGIN_M: f64 = 0.05;
 
 /// The platform's wheels as configured: 6" wheels, 0.42 m track, 4096-count encoders after the
 /// gearbox (our assumption for the reference robot; a real unit calibrates its own).
@@ -190,7 +203,7 @@ impl Controller {
         // A UTM-30LX scan has 1081 beams; room for a longer one too.
         let capacity = 1441;
         Ok(Self {
-            hl: Hl::new(config.hl.clone()),
+            hl: Hl::new(config.hl),
             follower: Follower::new(tour.waypoints.clone(), config.follow, now_ns),
             odometry: Odometry::new(config.wheels),
             config,
@@ -300,7 +313,8 @@ impl Controller {
 
     fn safety_stop(&self, input: &CycleInput, cov: &[[f64; 3]; 3]) -> Option<StopReason> {
         let now = input.now_ns;
-        let stale = |last: Option<u64>, bound: u64| last.is_none_or(|t| now.saturating_sub(t) > bound);
+        let stale =
+            |last: Option<u64>, bound: u64| last.is_none_or(|t| now.saturating_sub(t) > bound);
         if input.device_fault {
             Some(StopReason::DeviceFault)
         } else if stale(self.last_odom_ns, self.config.odom_stale_ns) {
@@ -393,7 +407,10 @@ impl Controller {
         let clear = self.config.hl.robot_radius_m + self.config.hl.safety_margin_m;
         let mut first = None;
         for k in 0..CARROT_STEPS {
-            let carrot = to_robot.transform_point(self.follower.carrot_at(pose, base + k as f64 * CARROT_STRIDE_M)?);
+            let carrot = to_robot.transform_point(
+                self.follower
+                    .carrot_at(pose, base + k as f64 * CARROT_STRIDE_M)?,
+            );
             first.get_or_insert(carrot);
             if self.obstacles.iter().all(|o| o.dist(carrot) > clear) {
                 return Some(carrot);

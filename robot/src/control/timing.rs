@@ -80,7 +80,11 @@ mod tests {
         assert!(t.record(30_000_000));
         assert_eq!(t.cycles(), 101);
         assert_eq!(t.misses(), 1);
-        assert!((t.quantile_ms(0.5) - 5.1).abs() < 0.011, "{}", t.quantile_ms(0.5));
+        assert!(
+            (t.quantile_ms(0.5) - 5.1).abs() < 0.011,
+            "{}",
+            t.quantile_ms(0.5)
+        );
         assert!((t.quantile_ms(0.99) - 10.0).abs() < 0.011);
         assert!((t.max_ms() - 30.0).abs() < 1e-9);
         assert_eq!(LoopTiming::new(1).quantile_ms(0.5), 0.0);

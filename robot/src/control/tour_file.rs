@@ -15,7 +15,9 @@ pub enum TourFileError {
         path: PathBuf,
         source: serde_json::Error,
     },
-    #[error("{path} is tour format version {found}; this robot reads version {TOUR_FORMAT_VERSION}")]
+    #[error(
+        "{path} is tour format version {found}; this robot reads version {TOUR_FORMAT_VERSION}"
+    )]
     Version { path: PathBuf, found: u32 },
     #[error("{path} has no waypoints")]
     Empty { path: PathBuf },
