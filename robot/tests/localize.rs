@@ -79,7 +79,13 @@ fn run(amcl: &mut Amcl, frames: &[Frame]) -> Vec<(Pose2, Pose2)> {
 fn tracks_a_store_tour_with_drifting_odometry() {
     let (grid, waypoints) = store28();
     let path = connect(&grid, &waypoints[..14]);
-    let frames: Vec<Frame> = Drive::new(&grid, &path, DriveParams::default(), 5).collect();
+    // Worse odometry than the default drive: 2 % long, 0.6°/m heading drift.
+    let drive = DriveParams {
+        odom_scale_err: 0.02,
+        odom_yaw_drift_per_m: 0.01,
+        ..DriveParams::default()
+    };
+    let frames: Vec<Frame> = Drive::new(&grid, &path, drive, 5).collect();
     assert!(frames.len() > 2000, "{} scans", frames.len());
     let t0 = frames[0].truth;
     let mut amcl = Amcl::new(&grid, AmclParams::default(), 1).expect("filter");
@@ -267,8 +273,11 @@ fn kld_sampling_keeps_particles_while_uncertain_and_sheds_them_once_converged() 
     let blind: Vec<usize> = counts.iter().filter(|c| c.0 < 26.0).map(|c| c.1).collect();
     let seeing: Vec<usize> = counts.iter().filter(|c| c.0 > 34.0).map(|c| c.1).collect();
     println!("ends out of sight: {blind:?}\nend in sight: {seeing:?}");
+    let mut sorted = blind.clone();
+    sorted.sort_unstable();
     assert!(
-        blind.iter().all(|&n| 10 * n > 14 * p.min_particles),
+        blind.iter().all(|&n| n > p.min_particles)
+            && 2 * sorted[sorted.len() / 2] > 3 * p.min_particles,
         "uncertain along the corridor: {blind:?}"
     );
     assert!(

@@ -389,8 +389,13 @@ impl Amcl {
         // KLD: the bins a full-size low-variance draw would occupy; an actual draw of fewer
         // particles occupies at most as many, so the count is never too low.
         self.bins.clear();
+        let mut last = usize::MAX;
         systematic(&self.ws[..n], p.max_particles, self.rng.random(), |i| {
-            self.bins.insert(self.xs[i], self.ys[i], self.ths[i])
+            // Draws come in index order: a particle drawn again adds no bin.
+            if i != last {
+                self.bins.insert(self.xs[i], self.ys[i], self.ths[i]);
+                last = i;
+            }
         });
         let needed = required_particles(self.bins.count(), p.kld_err, p.kld_z).ceil();
         let total = (needed as usize).clamp(p.min_particles, p.max_particles);

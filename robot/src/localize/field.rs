@@ -92,7 +92,8 @@ impl LikelihoodField {
             }
         };
         let far = quantise(term(p, p.likelihood_max_dist));
-        let mut values = vec![far; cells];
+        // A power-of-two length lets `score` mask its indices, which proves them in bounds.
+        let mut values = vec![far; cells.next_power_of_two()];
         for (i, px) in sq.pixels().enumerate() {
             // Centre-to-centre distance less half a cell: distance to the obstacle cell's edge,
             // where a ray cast against the grid (or a real surface, on average) ends.
@@ -197,9 +198,11 @@ impl LikelihoodField {
             let cy = (ey + ROUNDING).to_bits() & MANTISSA;
             *i = (cy << shift) | cx;
         }
+        let mask = self.values.len() - 1;
+        let values = &self.values[..=mask];
         idx[..n]
             .iter()
-            .map(|&i| u32::from(self.values[i as usize]))
+            .map(|&i| u32::from(values[i as usize & mask]))
             .sum()
     }
 

@@ -57,10 +57,9 @@ impl BinCounter {
 
     /// Adds the bin of a pose (map frame).
     pub(crate) fn insert(&mut self, x: f64, y: f64, yaw: f64) {
-        // Saturating float → int casts keep absurd poses in some (edge) bin.
-        let bx = (x / BIN_XY_M).floor() as i32;
-        let by = (y / BIN_XY_M).floor() as i32;
-        let ba = (yaw / BIN_YAW_RAD).floor() as i32;
+        let bx = floor_i32(x / BIN_XY_M);
+        let by = floor_i32(y / BIN_XY_M);
+        let ba = floor_i32(yaw / BIN_YAW_RAD);
         // 21 bits per axis (±500 km at 0.5 m): distinct bins get distinct keys.
         let field = |v: i32| u64::from(v as u32) & 0x1F_FFFF;
         let key = (field(bx) << 42) | (field(by) << 21) | field(ba);
@@ -86,6 +85,18 @@ impl BinCounter {
     }
 }
 
+/// `v.floor() as i32` without the libm call `floor` is on baseline x86-64; the saturating cast
+/// keeps absurd poses in some (edge) bin.
+#[inline]
+fn floor_i32(v: f64) -> i32 {
+    let t = v as i32;
+    if f64::from(t) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -101,6 +112,13 @@ mod tests {
         let b: f64 = 2.0 / 81.0;
         let want = 9.0 / 0.1 * (1.0 - b + b.sqrt() * 2.33).powi(3);
         assert!((a - want).abs() < 1e-9);
+    }
+
+    #[test]
+    fn floor_without_libm() {
+        for v in [-2.5, -2.0, -0.1, 0.0, 0.3, 1.0, 7.9, -1e12, 1e12] {
+            assert_eq!(floor_i32(v), (v.floor() as i32), "{v}");
+        }
     }
 
     #[test]

@@ -126,23 +126,90 @@ pub(crate) fn sin_cos(x: f64) -> (f64, f64) {
     }
 }
 
-/// Fills `out` with independent standard normal samples (Marsaglia's polar method: two per
-/// accepted pair, no trigonometry).
+/// Fills `out` with independent standard normal samples.
+///
+/// Marsaglia & Tsang's ziggurat ("The Ziggurat Method for Generating Random Variables", J.
+/// Stat. Software 5(8), 2000; 128 layers, r = 3.442619855899, layer area 9.91256303526217e-3):
+/// one 64-bit draw and a table look-up for ~98.8 % of samples, no logarithm or square root,
+/// exact in distribution. The layer index and the signed abscissa come from separate bits of
+/// the draw.
 pub fn standard_normals<R: Rng>(rng: &mut R, out: &mut [f64]) {
-    let mut i = 0;
-    while i < out.len() {
-        let u = 2.0 * rng.random::<f64>() - 1.0;
-        let v = 2.0 * rng.random::<f64>() - 1.0;
-        let s = u * u + v * v;
-        if s >= 1.0 || s == 0.0 {
-            continue;
+    let z = ziggurat();
+    for o in out {
+        *o = z.sample(rng);
+    }
+}
+
+const ZIG_LAYERS: usize = 128;
+const ZIG_R: f64 = 3.442_619_855_899;
+const ZIG_AREA: f64 = 9.912_563_035_262_17e-3;
+/// 2³¹: the scale of the signed 32-bit abscissa.
+const ZIG_SCALE: f64 = 2_147_483_648.0;
+
+/// The layer tables: `k` are the acceptance bounds on |j|, `w` map j to x, `f` the density
+/// at each layer's edge.
+struct Ziggurat {
+    k: [u32; ZIG_LAYERS],
+    w: [f64; ZIG_LAYERS],
+    f: [f64; ZIG_LAYERS],
+}
+
+fn ziggurat() -> &'static Ziggurat {
+    static TABLES: std::sync::OnceLock<Ziggurat> = std::sync::OnceLock::new();
+    TABLES.get_or_init(|| {
+        let mut z = Ziggurat {
+            k: [0; ZIG_LAYERS],
+            w: [0.0; ZIG_LAYERS],
+            f: [0.0; ZIG_LAYERS],
+        };
+        let density = |x: f64| (-0.5 * x * x).exp();
+        let (mut d, mut t) = (ZIG_R, ZIG_R);
+        let q = ZIG_AREA / density(d);
+        z.k[0] = ((d / q) * ZIG_SCALE) as u32;
+        z.k[1] = 0;
+        z.w[0] = q / ZIG_SCALE;
+        z.w[ZIG_LAYERS - 1] = d / ZIG_SCALE;
+        z.f[0] = 1.0;
+        z.f[ZIG_LAYERS - 1] = density(d);
+        for i in (1..ZIG_LAYERS - 1).rev() {
+            d = (-2.0 * (ZIG_AREA / d + density(d)).ln()).sqrt();
+            z.k[i + 1] = ((d / t) * ZIG_SCALE) as u32;
+            t = d;
+            z.f[i] = density(d);
+            z.w[i] = d / ZIG_SCALE;
         }
-        let m = (-2.0 * s.ln() / s).sqrt();
-        out[i] = u * m;
-        if i + 1 < out.len() {
-            out[i + 1] = v * m;
+        z
+    })
+}
+
+impl Ziggurat {
+    #[inline]
+    fn sample<R: Rng>(&self, rng: &mut R) -> f64 {
+        loop {
+            let bits = rng.next_u64();
+            let i = (bits & (ZIG_LAYERS as u64 - 1)) as usize;
+            let j = (bits >> 32) as u32 as i32;
+            let x = f64::from(j) * self.w[i];
+            if j.unsigned_abs() < self.k[i] {
+                return x;
+            }
+            if i == 0 {
+                // The tail beyond r, by Marsaglia's exponential rejection.
+                loop {
+                    let u1 = 1.0 - rng.random::<f64>();
+                    let u2 = 1.0 - rng.random::<f64>();
+                    let xt = -u1.ln() / ZIG_R;
+                    let y = -u2.ln();
+                    if y + y >= xt * xt {
+                        return if j > 0 { ZIG_R + xt } else { -(ZIG_R + xt) };
+                    }
+                }
+            }
+            let u = rng.random::<f64>();
+            if self.f[i] + u * (self.f[i - 1] - self.f[i]) < (-0.5 * x * x).exp() {
+                return x;
+            }
         }
-        i += 2;
     }
 }
 
@@ -165,8 +232,19 @@ mod tests {
         let m = v.iter().sum::<f64>() / v.len() as f64;
         assert!(m.abs() < 0.01, "{m}");
         assert!((sample_std(&v) - 1.0).abs() < 0.01);
-        let within = v.iter().filter(|x| x.abs() < 1.0).count() as f64 / v.len() as f64;
-        assert!((within - 0.6827).abs() < 0.005, "{within}");
+        let share = |t: f64| v.iter().filter(|x| x.abs() > t).count() as f64 / v.len() as f64;
+        // Two-sided tail probabilities of the standard normal.
+        assert!((share(1.0) - 0.3173).abs() < 0.005, "{}", share(1.0));
+        assert!((share(2.0) - 0.0455).abs() < 0.002, "{}", share(2.0));
+        // Beyond the ziggurat's base layer (r ≈ 3.44): 5.8e-4, ~116 of 200 001.
+        let deep = share(3.442_619_855_899) * v.len() as f64;
+        assert!((80.0..160.0).contains(&deep), "{deep}");
+        let skew = v.iter().map(|x| x * x * x).sum::<f64>() / v.len() as f64;
+        let kurt = v.iter().map(|x| x * x * x * x).sum::<f64>() / v.len() as f64;
+        assert!(
+            skew.abs() < 0.03 && (kurt - 3.0).abs() < 0.06,
+            "{skew} {kurt}"
+        );
     }
 
     #[test]
