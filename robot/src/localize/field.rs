@@ -254,6 +254,31 @@ mod tests {
     }
 
     #[test]
+    fn a_rotated_origin_is_honoured() {
+        // The same wall, the grid's x axis along map +y: the wall is the line y = 1.5 + 2.
+        let g = wall_map();
+        let rotated = OccupancyGrid::from_cells(
+            g.width(),
+            g.height(),
+            g.resolution(),
+            Pose2::new(2.0, 0.0, std::f64::consts::FRAC_PI_2),
+            g.cells().to_vec(),
+        )
+        .unwrap();
+        let p = AmclParams::default();
+        let f = LikelihoodField::new(&rotated, &p).unwrap();
+        // Grid point (x_g, y_g) is map point (2 − y_g, x_g): the wall (x_g ∈ [2.5, 2.55)) is at
+        // map y ∈ [2.5, 2.55); 0.125 m short of it is y = 2.375.
+        let got = term_at(&f, Point2::new(1.0, 2.375));
+        assert!(
+            (got - beam_likelihood(&p, 0.125).ln()).abs() < 1e-3,
+            "{got}"
+        );
+        let on = term_at(&f, Point2::new(1.0, 2.52));
+        assert!((on - beam_likelihood(&p, 0.0).ln()).abs() < 1e-3, "{on}");
+    }
+
+    #[test]
     fn score_sums_the_beams() {
         let p = AmclParams::default();
         let g = wall_map();
