@@ -92,7 +92,8 @@ impl LikelihoodField {
             }
         };
         let far = quantise(term(p, p.likelihood_max_dist));
-        let mut values = vec![far; cells];
+        // A power-of-two length lets `score` mask its indices, which proves them in bounds.
+        let mut values = vec![far; cells.next_power_of_two()];
         for (i, px) in sq.pixels().enumerate() {
             // Centre-to-centre distance less half a cell: distance to the obstacle cell's edge,
             // where a ray cast against the grid (or a real surface, on average) ends.
@@ -197,9 +198,11 @@ impl LikelihoodField {
             let cy = (ey + ROUNDING).to_bits() & MANTISSA;
             *i = (cy << shift) | cx;
         }
+        let mask = self.values.len() - 1;
+        let values = &self.values[..=mask];
         idx[..n]
             .iter()
-            .map(|&i| u32::from(self.values[i as usize]))
+            .map(|&i| u32::from(values[i as usize & mask]))
             .sum()
     }
 
@@ -248,6 +251,31 @@ mod tests {
             assert!((term_at(&f, q) - far).abs() < 1e-3, "{q:?}");
         }
         assert!(f.values.len() >= 256 * (60 + 40));
+    }
+
+    #[test]
+    fn a_rotated_origin_is_honoured() {
+        // The same wall, the grid's x axis along map +y: the wall is the line y = 1.5 + 2.
+        let g = wall_map();
+        let rotated = OccupancyGrid::from_cells(
+            g.width(),
+            g.height(),
+            g.resolution(),
+            Pose2::new(2.0, 0.0, std::f64::consts::FRAC_PI_2),
+            g.cells().to_vec(),
+        )
+        .unwrap();
+        let p = AmclParams::default();
+        let f = LikelihoodField::new(&rotated, &p).unwrap();
+        // Grid point (x_g, y_g) is map point (2 − y_g, x_g): the wall (x_g ∈ [2.5, 2.55)) is at
+        // map y ∈ [2.5, 2.55); 0.125 m short of it is y = 2.375.
+        let got = term_at(&f, Point2::new(1.0, 2.375));
+        assert!(
+            (got - beam_likelihood(&p, 0.125).ln()).abs() < 1e-3,
+            "{got}"
+        );
+        let on = term_at(&f, Point2::new(1.0, 2.52));
+        assert!((on - beam_likelihood(&p, 0.0).ln()).abs() < 1e-3, "{on}");
     }
 
     #[test]
