@@ -157,10 +157,10 @@ mod tests {
                 .collect()
         };
         assert!((coverage(&t, &along(0.1, 0.0, 2.0)).0 - 1.0).abs() < 1e-9);
-        // Half the segment driven.
+        // Half the segment driven: covered up to 0.15 m beyond where the drive ended.
         let (c, missed) = coverage(&t, &along(0.0, 0.0, 1.0));
         assert!(
-            (c - 0.5).abs() < 0.03 && (missed - 1.0).abs() < 0.06,
+            (c - 0.575).abs() < 0.03 && (missed - 0.85).abs() < 0.06,
             "{c} {missed}"
         );
         // Too far off, or the wrong way round.

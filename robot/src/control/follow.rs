@@ -300,7 +300,11 @@ mod tests {
             kind: WaypointKind::Capture,
             segment: None,
         });
-        let f = Follower::new(wps, FollowParams::default(), 0);
+        let params = FollowParams {
+            lookahead_m: 0.5,
+            ..FollowParams::default()
+        };
+        let f = Follower::new(wps, params, 0);
         // On the first leg, 0.1 m off to the side: carrot 0.5 m ahead of the projection.
         let c = f.carrot(Pose2::new(0.1, 0.1, 0.0)).unwrap();
         assert!((c.x - 0.6).abs() < 1e-9 && c.y.abs() < 1e-9, "{c:?}");

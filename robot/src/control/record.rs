@@ -204,6 +204,7 @@ mod tests {
         out.events.push(Event::Resumed).unwrap();
         rec.cycle(25_000_000, &out, 1234);
         out.mode = Mode::Driving;
+        out.events.clear();
         rec.cycle(50_000_000, &out, 999);
         rec.finish().unwrap();
         let poses = read_poses(&pp).unwrap();
