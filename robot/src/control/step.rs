@@ -377,13 +377,22 @@ impl Controller {
             return Twist::default();
         }
         let bearing = target.y.atan2(target.x);
-        let mut best = (f64::NEG_INFINITY, 0.0, 0.0);
+        // The open heading (free for a body length) nearest the target's bearing; failing any,
+        // the most open one.
+        let mut open: Option<(f64, f64, f64)> = None;
+        let mut widest = (f64::NEG_INFINITY, 0.0);
         for (&a, &free) in self.hl.headings().iter().zip(self.hl.free_distances()) {
-            let score = free.min(UNSTICK_FREE_M * 2.0) + 0.5 * (a - bearing).cos();
-            if score > best.0 {
-                best = (score, a, free);
+            if free >= UNSTICK_FREE_M {
+                let score = (a - bearing).cos();
+                if open.is_none_or(|(s, _, _)| score > s) {
+                    open = Some((score, a, free));
+                }
+            }
+            if free > widest.0 {
+                widest = (free, a);
             }
         }
+        let best = open.unwrap_or((0.0, widest.1, widest.0));
         let (_, heading, free) = best;
         let w_des = (heading / p.eta_s).clamp(-p.max_angular_radps, p.max_angular_radps);
         let v_des = if !stop && heading.abs() < 0.25 && free >= UNSTICK_FREE_M {
