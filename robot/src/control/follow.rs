@@ -141,15 +141,23 @@ impl Follower {
             }
             let stalled_s = now_ns.saturating_sub(self.best_at_ns) as f64 * 1e-9;
             if stalled_s >= self.params.skip_after_s && !last {
-                let shelf_m = if self.waypoints[i].kind == WaypointKind::Capture {
-                    self.point(i - 1).dist(p)
-                } else {
-                    0.0
-                };
-                self.skipped_m += shelf_m;
-                self.skipped += 1;
-                emit(FollowEvent::Skipped { index: i, shelf_m });
-                self.advance(now_ns);
+                // Whatever blocks this waypoint blocks its close neighbours too: give them up
+                // together rather than one timeout each.
+                let mut k = i;
+                while k == i
+                    || (k + 1 < self.waypoints.len() && self.point(k).dist(p) <= self.params.pass_m)
+                {
+                    let shelf_m = if self.waypoints[k].kind == WaypointKind::Capture {
+                        self.point(k - 1).dist(self.point(k))
+                    } else {
+                        0.0
+                    };
+                    self.skipped_m += shelf_m;
+                    self.skipped += 1;
+                    emit(FollowEvent::Skipped { index: k, shelf_m });
+                    self.advance(now_ns);
+                    k += 1;
+                }
                 continue;
             }
             break;
@@ -264,7 +272,8 @@ mod tests {
     #[test]
     fn a_waypoint_without_progress_is_skipped_with_its_shelf_length() {
         let params = FollowParams::default();
-        let mut f = Follower::new(line(4, WaypointKind::Capture), params, 0);
+        // Waypoints 0.3 m apart to x = 2.7; waypoint 1 blocked, its neighbours within 1 m with it.
+        let mut f = Follower::new(line(10, WaypointKind::Capture), params, 0);
         let mut events = Vec::new();
         let stuck = Pose2::new(-1.0, 0.0, 0.0);
         let mut t = 0;
@@ -272,16 +281,20 @@ mod tests {
             f.update(stuck, t, |e| events.push(e));
             t += SEC / 4;
         }
-        assert_eq!(
-            events.first(),
-            Some(&FollowEvent::Skipped {
-                index: 1,
-                shelf_m: 0.3
+        let skipped: Vec<usize> = events
+            .iter()
+            .filter_map(|e| match e {
+                FollowEvent::Skipped { index, shelf_m } => {
+                    assert!((shelf_m - 0.3).abs() < 1e-9);
+                    Some(*index)
+                }
+                _ => None,
             })
-        );
+            .collect();
+        assert_eq!(skipped, vec![1, 2, 3, 4]);
         let (m, n) = f.skipped();
-        assert!((m - 0.3).abs() < 1e-9 && n == 1);
-        // Progress resets the timer: moving toward waypoint 2 keeps it.
+        assert!((m - 1.2).abs() < 1e-9 && n == 4, "{m} {n}");
+        // Progress resets the timer: moving toward the next waypoint keeps it.
         let before = f.next_index();
         for k in 0..100 {
             let x = -1.0 + 0.01 * k as f64;
