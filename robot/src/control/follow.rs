@@ -7,7 +7,7 @@
 //! the path it was planned to drive, which is what keeps the camera at the planned offset.
 
 use serde::{Deserialize, Serialize};
-use shared::geometry::{Point2, Pose2};
+use shared::geometry::{wrap_angle, Point2, Pose2};
 use shared::tour::{Waypoint, WaypointKind};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -125,7 +125,9 @@ impl Follower {
             let reached = if last {
                 d <= self.params.finish_m
             } else {
-                d <= self.params.reach_m || (self.beyond(i, here) && d <= self.params.pass_m)
+                d <= self.params.reach_m
+                    || (d <= self.params.pass_m
+                        && (self.beyond(i, here) || self.onto_next(i, here)))
             };
             if reached {
                 emit(FollowEvent::Reached(i));
@@ -177,44 +179,130 @@ impl Follower {
         dir.norm() > 1e-9 && (here - b).dot(dir) >= 0.0
     }
 
+    /// Whether `here` has started along the leg after waypoint `i`, where that leg leaves the
+    /// shelf segment (cutting the corner onto a connection costs no photographs).
+    fn onto_next(&self, i: usize, here: Point2) -> bool {
+        let (w, v) = (&self.waypoints[i], &self.waypoints[i + 1]);
+        if w.kind == WaypointKind::Capture && v.segment == w.segment {
+            return false;
+        }
+        let (p, q) = (self.point(i), self.point(i + 1));
+        let dir = q - p;
+        dir.norm() > 1e-9 && (here - p).dot(dir) > 0.0
+    }
+
     /// The steering target: `lookahead_m` along the path from the robot's projection onto the
     /// current leg. `None` once finished.
-    pub fn carrot(&self, pose: Pose2) -> Option<Point2> {
-        self.carrot_at(pose, self.params.lookahead_m)
+    pub fn carrot(&self, pose: Pose2) -> Option<Steer> {
+        self.steer(pose, self.params.lookahead_m)
+    }
+
+    /// The corner of the shelf segment between capture waypoints `k` and `k + 1`, when the
+    /// path turns there by more than [`SHARP_TURN_RAD`]: where the lines through both waypoints
+    /// along their headings meet. Waypoints are samples every spacing; the corner is usually
+    /// between two of them, and cutting it would turn the camera away from the shelf.
+    fn corner(&self, k: usize) -> Option<Point2> {
+        let (w0, w1) = (self.waypoints.get(k)?, self.waypoints.get(k + 1)?);
+        if w0.kind != WaypointKind::Capture
+            || w1.kind != WaypointKind::Capture
+            || w0.segment != w1.segment
+            || wrap_angle(w1.theta - w0.theta).abs() < SHARP_TURN_RAD
+        {
+            return None;
+        }
+        let (p0, p1) = (self.point(k), self.point(k + 1));
+        let d0 = Point2::new(w0.theta.cos(), w0.theta.sin());
+        let d1 = Point2::new(w1.theta.cos(), w1.theta.sin());
+        let det = d0.cross(d1);
+        if det.abs() < 1e-6 {
+            return None;
+        }
+        let r = p1 - p0;
+        let (s, u) = (r.cross(d1) / det, d0.cross(r) / det);
+        let reach = p0.dist(p1) + 0.05;
+        (s > 1e-6 && u > 1e-6 && s < reach && u < reach).then(|| p0 + d0 * s)
     }
 
     /// The point `lookahead` metres along the path from the robot's projection onto the current
-    /// leg (the path's end if it is shorter).
-    pub fn carrot_at(&self, pose: Pose2, lookahead: f64) -> Option<Point2> {
+    /// leg (the path's end if it is shorter). On a shelf segment the carrot stops at a sharp
+    /// corner ahead, so the robot drives into the corner and turns there rather than cutting it.
+    pub fn steer(&self, pose: Pose2, lookahead: f64) -> Option<Steer> {
         if self.finished() {
             return None;
         }
         let here = pose.position();
         let (a, b) = (self.point(self.next - 1), self.point(self.next));
-        let ab = b - a;
-        let len2 = ab.dot(ab);
-        let t = if len2 > 1e-12 {
-            ((here - a).dot(ab) / len2).clamp(0.0, 1.0)
-        } else {
-            1.0
+        let (mut at, mut pending) = match self.corner(self.next - 1) {
+            Some(v) => {
+                let (p1, d1) = project(here, a, v);
+                let (p2, d2) = project(here, v, b);
+                if d1 <= d2 {
+                    (p1, Some(v))
+                } else {
+                    (p2, None)
+                }
+            }
+            None => (project(here, a, b).0, None),
         };
-        let mut from = a.lerp(b, t);
-        let mut to_go = lookahead;
+        let mut walked = 0.0;
         let mut k = self.next;
         loop {
-            let target = self.point(k);
-            let d = from.dist(target);
-            if d >= to_go {
-                return Some(from.lerp(target, to_go / d));
+            let (target, is_corner) = match pending.take() {
+                Some(v) => (v, true),
+                None => (self.point(k), false),
+            };
+            let d = at.dist(target);
+            if is_corner && walked + d >= CORNER_NEAR_M && walked + d <= lookahead {
+                return Some(Steer {
+                    point: target,
+                    corner_m: Some(here.dist(target)),
+                });
             }
-            to_go -= d;
-            from = target;
-            k += 1;
-            if k >= self.waypoints.len() {
-                return Some(from);
+            if walked + d >= lookahead && d > 1e-12 {
+                return Some(Steer {
+                    point: at.lerp(target, (lookahead - walked) / d),
+                    corner_m: None,
+                });
+            }
+            walked += d;
+            at = target;
+            if !is_corner {
+                if k + 1 >= self.waypoints.len() {
+                    return Some(Steer {
+                        point: at,
+                        corner_m: None,
+                    });
+                }
+                pending = self.corner(k);
+                k += 1;
             }
         }
     }
+}
+
+/// Where the avoidance should head, and how far the robot is from the corner it is held at.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Steer {
+    pub point: Point2,
+    pub corner_m: Option<f64>,
+}
+
+/// A shelf segment turning by more than this is driven into and turned at, not cut.
+pub const SHARP_TURN_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
+/// A corner closer than this counts as reached: the carrot moves on along the next side.
+const CORNER_NEAR_M: f64 = 0.05;
+
+/// The nearest point of segment `a`–`b` to `p`, and its distance.
+fn project(p: Point2, a: Point2, b: Point2) -> (Point2, f64) {
+    let ab = b - a;
+    let len2 = ab.dot(ab);
+    let t = if len2 > 1e-12 {
+        ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    let q = a.lerp(b, t);
+    (q, q.dist(p))
 }
 
 #[cfg(test)]
@@ -319,13 +407,67 @@ mod tests {
         };
         let f = Follower::new(wps, params, 0);
         // On the first leg, 0.1 m off to the side: carrot 0.5 m ahead of the projection.
-        let c = f.carrot(Pose2::new(0.1, 0.1, 0.0)).unwrap();
+        let c = f.carrot(Pose2::new(0.1, 0.1, 0.0)).unwrap().point;
         assert!((c.x - 0.6).abs() < 1e-9 && c.y.abs() < 1e-9, "{c:?}");
         // Near the corner the carrot turns it.
-        let c = f.carrot(Pose2::new(0.25, 0.0, 0.0)).unwrap();
+        let c = f.carrot(Pose2::new(0.25, 0.0, 0.0)).unwrap().point;
         assert!(
             (c.x - 0.6).abs() < 1e-9 && (c.y - 0.15).abs() < 1e-9,
             "{c:?}"
         );
+    }
+
+    #[test]
+    fn a_sharp_shelf_corner_holds_the_carrot_until_reached() {
+        // Along x to the corner at (1, 0), then up; samples every 0.3 m miss the corner itself.
+        let mut wps = Vec::new();
+        for (x, y, theta) in [
+            (0.0, 0.0, 0.0),
+            (0.3, 0.0, 0.0),
+            (0.6, 0.0, 0.0),
+            (0.9, 0.0, 0.0),
+            (1.0, 0.2, std::f64::consts::FRAC_PI_2),
+            (1.0, 0.5, std::f64::consts::FRAC_PI_2),
+            (1.0, 0.8, std::f64::consts::FRAC_PI_2),
+        ] {
+            wps.push(Waypoint {
+                x,
+                y,
+                theta,
+                kind: WaypointKind::Capture,
+                segment: Some(0),
+            });
+        }
+        let mut f = Follower::new(wps, FollowParams::default(), 0);
+        // Far from the corner: an ordinary carrot on the first side.
+        let s = f.steer(Pose2::new(0.1, 0.0, 0.0), 0.35).unwrap();
+        f.update(Pose2::new(0.8, 0.0, 0.0), 1, |_| {});
+        assert!(
+            (s.point.x - 0.45).abs() < 1e-9 && s.corner_m.is_none(),
+            "{s:?}"
+        );
+        // Within the lookahead of the corner: held exactly at it.
+        let s = f.steer(Pose2::new(0.8, 0.0, 0.0), 0.35).unwrap();
+        assert!(s.point.dist(Point2::new(1.0, 0.0)) < 1e-9, "{s:?}");
+        assert!((s.corner_m.unwrap() - 0.2).abs() < 1e-9);
+        // At the corner: the carrot runs up the next side.
+        let mut g = f.clone();
+        g.update(Pose2::new(0.98, 0.0, 0.0), 2, |_| {});
+        let s = g.steer(Pose2::new(0.98, 0.0, 0.0), 0.35).unwrap();
+        assert!(
+            s.corner_m.is_none() && (s.point.x - 1.0).abs() < 1e-9 && s.point.y > 0.3,
+            "{s:?}"
+        );
+        // A gentle bend is not a corner.
+        let mut soft = f.waypoints().to_vec();
+        for w in &mut soft[4..] {
+            w.theta = 0.2;
+        }
+        let h = Follower::new(soft, FollowParams::default(), 0);
+        assert!(h
+            .steer(Pose2::new(0.8, 0.0, 0.0), 0.35)
+            .unwrap()
+            .corner_m
+            .is_none());
     }
 }

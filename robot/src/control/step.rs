@@ -152,6 +152,12 @@ const UNSTICK_FOR_NS: u64 = 4_000_000_000;
 const UNSTICK_SPEED_MPS: f64 = 0.15;
 const UNSTICK_FREE_M: f64 = 0.5;
 
+/// Approaching a shelf corner the speed is at most distance / this (a constant-time approach).
+const CORNER_APPROACH_S: f64 = 0.8;
+const CORNER_CREEP_MPS: f64 = 0.05;
+/// Along a shelf, a heading change larger than this is turned on the spot.
+const TURN_FIRST_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
+
 /// How far the carrot may move past an obstacle: up to 3 m beyond the lookahead, in 0.25 m steps.
 const CARROT_STEPS: usize = 13;
 const CARROT_STRIDE_M: f64 = 0.25;
@@ -331,7 +337,7 @@ impl Controller {
     }
 
     fn avoid(&mut self, pose: Pose2, dt: f64, now: u64) -> (Mode, Twist) {
-        let Some(target) = self.steering_target(pose) else {
+        let Some((target, corner_m)) = self.steering_target(pose) else {
             return (Mode::Finished, Twist::default());
         };
         let side = match self.follower.leg() {
@@ -350,7 +356,17 @@ impl Controller {
         }
         if !(out.blocked || out.stop) {
             self.blocked_since = None;
-            return (Mode::Driving, out.cmd);
+            let mut cmd = out.cmd;
+            if let Some(d) = corner_m {
+                // Arrive at a shelf corner slowly enough to stop and turn there.
+                cmd.v_mps = cmd.v_mps.min((d / CORNER_APPROACH_S).max(CORNER_CREEP_MPS));
+            }
+            if side == ShelfSide::Right && out.heading_rad.abs() > TURN_FIRST_RAD {
+                // Along a shelf, turn before driving on: moving while still turning sweeps the
+                // camera off the shelf.
+                cmd.v_mps = cmd.v_mps.min(CORNER_CREEP_MPS);
+            }
+            return (Mode::Driving, cmd);
         }
         let since = *self.blocked_since.get_or_insert(now);
         if now.saturating_sub(since) >= UNSTICK_AFTER_NS {
@@ -407,22 +423,23 @@ impl Controller {
         }
     }
 
-    /// The carrot in the robot frame. When an obstacle (a box, a person) stands on it, the
-    /// carrot moves further along the path until it is clear, so the avoidance steers around the
-    /// obstacle toward the path beyond instead of waiting in front of it.
-    fn steering_target(&self, pose: Pose2) -> Option<Point2> {
+    /// The carrot in the robot frame, with the distance to a shelf corner it is held at. When
+    /// an obstacle (a box, a person) stands on it, the carrot moves further along the path until
+    /// it is clear, so the avoidance steers around the obstacle toward the path beyond instead
+    /// of waiting in front of it.
+    fn steering_target(&self, pose: Pose2) -> Option<(Point2, Option<f64>)> {
         let to_robot = pose.inverse();
         let base = self.config.follow.lookahead_m;
         let clear = self.config.hl.robot_radius_m + self.config.hl.safety_margin_m;
         let mut first = None;
         for k in 0..CARROT_STEPS {
-            let carrot = to_robot.transform_point(
-                self.follower
-                    .carrot_at(pose, base + k as f64 * CARROT_STRIDE_M)?,
-            );
-            first.get_or_insert(carrot);
+            let steer = self
+                .follower
+                .steer(pose, base + k as f64 * CARROT_STRIDE_M)?;
+            let carrot = to_robot.transform_point(steer.point);
+            first.get_or_insert((carrot, steer.corner_m));
             if self.obstacles.iter().all(|o| o.dist(carrot) > clear) {
-                return Some(carrot);
+                return Some((carrot, steer.corner_m));
             }
         }
         first
