@@ -73,16 +73,7 @@ pub fn run(
     };
 
     // The same record `robot drive` keeps, so both transports leave the same files.
-    let robot_dir = cfg.out.join("robot");
-    std::fs::create_dir_all(&robot_dir)
-        .with_context(|| format!("cannot create {}", robot_dir.display()))?;
-    let create = |name: &str| -> Result<BufWriter<std::fs::File>> {
-        let p = robot_dir.join(name);
-        Ok(BufWriter::new(std::fs::File::create(&p).with_context(
-            || format!("cannot create {}", p.display()),
-        )?))
-    };
-    let mut recorder = TsvRecorder::new(create("poses.tsv")?, create("events.tsv")?);
+    let mut recorder = TsvRecorder::create_in(&cfg.out.join("robot"))?;
     let limit_ns = (time_limit_s(cfg, tour) * 1e9) as u64;
     let mut scan = LaserScan {
         ranges: Vec::with_capacity(1081),

@@ -8,7 +8,6 @@ use crate::control::tour_file::read_tour;
 use crate::devices::roboclaw::{MotorConfig, RoboClaw};
 use crate::devices::scip2::{LidarConfig, Utm30lx};
 use anyhow::{Context, Result};
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -76,13 +75,7 @@ pub fn run(args: Args) -> Result<()> {
         args.seed,
         crate::control::clock::Clock::now_ns(&clock),
     )?;
-    let create = |name: &str| -> Result<BufWriter<std::fs::File>> {
-        let p = args.out.join(name);
-        Ok(BufWriter::new(std::fs::File::create(&p).with_context(
-            || format!("cannot create {}", p.display()),
-        )?))
-    };
-    let mut recorder = TsvRecorder::new(create("poses.tsv")?, create("events.tsv")?);
+    let mut recorder = TsvRecorder::create_in(&args.out)?;
     let mut timing = LoopTiming::new(controller.config().period_ns);
     eprintln!(
         "robot drive: {} waypoints, {:.1} m planned",

@@ -158,7 +158,14 @@ where
         }
         let end = clock.now_ns();
         let cycle_ns = end - cycle_start;
-        timing.record(cycle_ns);
+        if timing.record(cycle_ns) {
+            eprintln!(
+                "robot drive: cycle took {:.1} ms, over the {:.1} ms period ({} misses so far)",
+                cycle_ns as f64 * 1e-6,
+                period as f64 * 1e-6,
+                timing.misses()
+            );
+        }
         sink.cycle(input.now_ns, &out, cycle_ns);
         if out.mode == Mode::Finished {
             summary.finished = true;

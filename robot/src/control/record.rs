@@ -33,6 +33,23 @@ pub struct TsvRecorder<W: Write> {
     error: Option<io::Error>,
 }
 
+impl TsvRecorder<io::BufWriter<std::fs::File>> {
+    /// Both files in `dir` (created if missing), as `robot drive` and the simulator keep them.
+    pub fn create_in(dir: &Path) -> Result<Self, RecordError> {
+        let io_err = |path: &Path| {
+            let path = path.to_owned();
+            move |source| RecordError::Io { path, source }
+        };
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let open = |name: &str| -> Result<io::BufWriter<std::fs::File>, RecordError> {
+            let p = dir.join(name);
+            let f = std::fs::File::create(&p).map_err(io_err(&p))?;
+            Ok(io::BufWriter::new(f))
+        };
+        Ok(Self::new(open("poses.tsv")?, open("events.tsv")?))
+    }
+}
+
 impl<W: Write> TsvRecorder<W> {
     pub fn new(mut poses: W, events: W) -> Self {
         let error = writeln!(poses, "{POSES_HEADER}").err();
