@@ -8,6 +8,8 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
+pub mod camera;
+pub mod catalog;
 pub mod geometry;
 pub mod map;
 #[cfg(feature = "std")]
@@ -15,4 +17,5 @@ pub mod map_io;
 pub mod raycast;
 pub mod roboclaw;
 pub mod scip2;
+pub mod stock;
 pub mod tour;

@@ -1,0 +1,1 @@
+//! The semantic map: virtual product map, department segmentation, evaluation, rendering.

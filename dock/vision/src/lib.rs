@@ -1,0 +1,1 @@
+//! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.

@@ -1,0 +1,134 @@
+//! A stocked store's ground truth: for every shelf side, its departments (planogram sections) and
+//! every product facing on it, where glass covers it. The stocking generator writes it next to a
+//! simulated store (`stock.json`); the simulated camera renders from it; the dock's evaluation
+//! compares the semantic map with it. Format: `docs/catalog-format.md`.
+//!
+//! A side is a bounding-box side of a planned shelf (`shelf` indexes the plan's shelf list, `side`
+//! is `0..4`, from `corners[side]` to `corners[side + 1]`, corners counter-clockwise). Positions
+//! along a side are metres from `start`; the shelf face looks to the right of `start → end`.
+
+use crate::geometry::Point2;
+use alloc::string::String;
+use alloc::vec::Vec;
+use serde::{Deserialize, Serialize};
+
+/// Bumped whenever a field changes meaning or disappears.
+pub const STOCK_FORMAT_VERSION: u32 = 1;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stocking {
+    pub version: u32,
+    /// The map's YAML file name and the catalog's name it was stocked for.
+    pub map: String,
+    pub catalog: String,
+    pub sides: Vec<SideStock>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SideStock {
+    pub shelf: usize,
+    pub side: usize,
+    /// The shelf face, map frame.
+    pub start: Point2,
+    pub end: Point2,
+    /// Departments in order along the side, not overlapping.
+    pub sections: Vec<Section>,
+    pub facings: Vec<Facing>,
+    /// Stretches behind glass (reflections, lower contrast).
+    #[serde(default)]
+    pub glass: Vec<Span>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Section {
+    pub department: String,
+    pub start_m: f64,
+    pub end_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Span {
+    pub start_m: f64,
+    pub end_m: f64,
+}
+
+/// One product's front face on the shelf.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Facing {
+    pub upc: String,
+    /// Left edge along the side (seen from the aisle, facing the shelf, `start` is on the right:
+    /// `along_m` grows to the viewer's left) and width.
+    pub along_m: f64,
+    /// Bottom edge above the floor.
+    pub bottom_m: f64,
+    pub width_m: f64,
+    pub height_m: f64,
+}
+
+impl SideStock {
+    pub fn length_m(&self) -> f64 {
+        self.start.dist(self.end)
+    }
+
+    /// Unit vector along the side, `start → end`.
+    pub fn direction(&self) -> Point2 {
+        (self.end - self.start).normalized()
+    }
+
+    /// Unit normal pointing from the shelf into the aisle.
+    pub fn outward_normal(&self) -> Point2 {
+        let d = self.direction();
+        Point2::new(d.y, -d.x)
+    }
+
+    /// The map-frame point `along_m` metres from `start`.
+    pub fn point_at(&self, along_m: f64) -> Point2 {
+        self.start + self.direction() * along_m
+    }
+
+    /// The department at `along_m`, if a section covers it.
+    pub fn department_at(&self, along_m: f64) -> Option<&str> {
+        self.sections
+            .iter()
+            .find(|s| s.start_m <= along_m && along_m < s.end_m)
+            .map(|s| s.department.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::vec;
+
+    #[test]
+    fn side_geometry_follows_the_counter_clockwise_convention() {
+        // Side 0 of a counter-clockwise box whose interior lies above y = 0.
+        let s = SideStock {
+            shelf: 0,
+            side: 0,
+            start: Point2::new(1.0, 2.0),
+            end: Point2::new(4.0, 2.0),
+            sections: vec![
+                Section {
+                    department: "a".into(),
+                    start_m: 0.0,
+                    end_m: 1.2,
+                },
+                Section {
+                    department: "b".into(),
+                    start_m: 1.2,
+                    end_m: 3.0,
+                },
+            ],
+            facings: vec![],
+            glass: vec![],
+        };
+        assert!((s.length_m() - 3.0).abs() < 1e-12);
+        let n = s.outward_normal();
+        assert!((n.x).abs() < 1e-12 && (n.y + 1.0).abs() < 1e-12);
+        assert_eq!(s.point_at(1.5), Point2::new(2.5, 2.0));
+        assert_eq!(s.department_at(1.19), Some("a"));
+        assert_eq!(s.department_at(1.2), Some("b"));
+        assert_eq!(s.department_at(3.0), None);
+    }
+}
