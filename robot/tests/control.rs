@@ -127,14 +127,32 @@ fn drive(
     feed_scans: bool,
     fault: Option<std::ops::Range<u64>>,
 ) -> (Vec<CycleOutput>, World) {
-    let grid = room();
+    drive_in(
+        room(),
+        ControlConfig::default(),
+        cycles,
+        feed_scans,
+        fault,
+        |_| {},
+    )
+}
+
+/// [`drive`] in a world whose laser sees `world` (the controller's map is always [`room`]);
+/// `watch` sees the true pose every cycle.
+fn drive_in(
+    world: OccupancyGrid,
+    cfg: ControlConfig,
+    cycles: u64,
+    feed_scans: bool,
+    fault: Option<std::ops::Range<u64>>,
+    mut watch: impl FnMut(Pose2),
+) -> (Vec<CycleOutput>, World) {
     let tour = tour();
-    let cfg = ControlConfig::default();
-    let mut c = Controller::new(&grid, &tour, cfg.clone(), 1, 0).unwrap();
+    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
     let mut w = World {
         pose: tour.dock,
         counts: [0.0; 2],
-        grid,
+        grid: world,
     };
     let mut scan = LaserScan::default();
     let mut outs = Vec::new();
@@ -150,6 +168,7 @@ fn drive(
             device_fault: fault.as_ref().is_some_and(|f| f.contains(&k)),
         });
         w.step(&cfg, &out, PERIOD as f64 * 1e-9);
+        watch(w.pose);
         let done = out.mode == Mode::Finished;
         outs.push(out);
         if done {
@@ -219,4 +238,74 @@ fn same_inputs_same_outputs() {
         assert_eq!(x.wheels, y.wheels);
         assert_eq!(x.cov, y.cov);
     }
+}
+
+/// A U-shaped display, not on the map, standing across the outbound leg with its open side
+/// toward the robot: the reactive avoidance drives into it and finds no heading forward. The
+/// robot must plan a detour around it, give up only the waypoints the display covers, and
+/// finish the tour without touching it.
+#[test]
+fn a_trap_across_the_path_is_left_by_a_planned_detour() {
+    let mut world = room();
+    let mut cells = Vec::new();
+    // Back wall at x = 4.8 m, y 1.9..3.1; arms along y = 1.9 and y = 3.1 from x = 4.0.
+    for cy in 38..62 {
+        cells.push((96, cy));
+        cells.push((97, cy));
+    }
+    for cx in 80..98 {
+        for cy in [38, 39, 60, 61] {
+            cells.push((cx, cy));
+        }
+    }
+    for &(x, y) in &cells {
+        world.set(x, y, Cell::Occupied);
+    }
+    let display: Vec<Point2> = cells
+        .iter()
+        .map(|&(x, y)| world.cell_center(x, y))
+        .collect();
+    let mut nearest = f64::INFINITY;
+    let mut no_detour = ControlConfig::default();
+    no_detour.detour.max_lookahead_waypoints = 0;
+    let (outs, _) = drive_in(world.clone(), no_detour, 40 * 150, true, None, |_| {});
+    let skipped = |outs: &[CycleOutput]| {
+        outs.iter()
+            .flat_map(|o| o.events.iter())
+            .filter(|e| matches!(e, Event::Waypoint(FollowEvent::Skipped { .. })))
+            .count()
+    };
+    let (without_cycles, without_skipped) = (outs.len(), skipped(&outs));
+    let (outs, w) = drive_in(world, ControlConfig::default(), 40 * 150, true, None, |p| {
+        let d = display
+            .iter()
+            .map(|c| c.dist(p.position()))
+            .fold(f64::INFINITY, f64::min);
+        nearest = nearest.min(d);
+    });
+    let events: Vec<&Event> = outs.iter().flat_map(|o| o.events.iter()).collect();
+    assert!(
+        events.iter().any(|e| matches!(e, Event::Detour { .. })),
+        "no detour was planned"
+    );
+    assert_eq!(
+        outs.last().unwrap().mode,
+        Mode::Finished,
+        "not finished in 150 s"
+    );
+    assert!(w.pose.position().dist(Point2::new(1.5, 2.5)) < 0.3);
+    // The footprint (0.25 m) never touched the display (cell centres: half a cell of slack).
+    assert!(
+        nearest > 0.25 - 0.025,
+        "came within {nearest:.3} m of the display"
+    );
+    // Only the waypoints in and just around the display (x 4.0..4.8 at 0.3 m spacing, and
+    // those within the clearance of it) are given up.
+    assert!(skipped(&outs) <= 7, "{} waypoints skipped", skipped(&outs));
+    // Without detours the same trap costs far more: waypoints skipped one timeout after another
+    // (measured: not finished in 150 s, 18 skipped; with detours 42 s, none).
+    assert!(
+        without_skipped > skipped(&outs) && without_cycles > outs.len(),
+        "without detours: {without_cycles} cycles, {without_skipped} skipped"
+    );
 }

@@ -149,21 +149,35 @@ impl Follower {
                 while k == i
                     || (k + 1 < self.waypoints.len() && self.point(k).dist(p) <= self.params.pass_m)
                 {
-                    let shelf_m = if self.waypoints[k].kind == WaypointKind::Capture {
-                        self.point(k - 1).dist(self.point(k))
-                    } else {
-                        0.0
-                    };
-                    self.skipped_m += shelf_m;
-                    self.skipped += 1;
-                    emit(FollowEvent::Skipped { index: k, shelf_m });
-                    self.advance(now_ns);
+                    self.skip_next(now_ns, &mut emit);
                     k += 1;
                 }
                 continue;
             }
             break;
         }
+    }
+
+    /// Gives up every waypoint before `index` not reached yet (a detour drove past them), so
+    /// that `index` is the next one; the last waypoint is never given up.
+    pub fn skip_to(&mut self, index: usize, now_ns: u64, mut emit: impl FnMut(FollowEvent)) {
+        let end = index.min(self.waypoints.len().saturating_sub(1));
+        while self.next < end {
+            self.skip_next(now_ns, &mut emit);
+        }
+    }
+
+    fn skip_next(&mut self, now_ns: u64, emit: &mut impl FnMut(FollowEvent)) {
+        let k = self.next;
+        let shelf_m = if k > 0 && self.waypoints[k].kind == WaypointKind::Capture {
+            self.point(k - 1).dist(self.point(k))
+        } else {
+            0.0
+        };
+        self.skipped_m += shelf_m;
+        self.skipped += 1;
+        emit(FollowEvent::Skipped { index: k, shelf_m });
+        self.advance(now_ns);
     }
 
     fn advance(&mut self, now_ns: u64) {
@@ -389,6 +403,22 @@ mod tests {
             f.update(Pose2::new(x, 0.0, 0.0), t + k * SEC / 2, |_| {});
         }
         assert_eq!(f.next_index(), before);
+    }
+
+    #[test]
+    fn skip_to_gives_up_the_waypoints_a_detour_drove_past_but_never_the_last() {
+        let mut f = Follower::new(line(6, WaypointKind::Capture), FollowParams::default(), 0);
+        let mut events = Vec::new();
+        f.skip_to(4, 0, |e| events.push(e));
+        assert_eq!(f.next_index(), 4);
+        assert_eq!(events.len(), 3);
+        assert!((f.skipped().0 - 0.9).abs() < 1e-9);
+        // Backwards is a no-op; past the end stops before the last waypoint.
+        f.skip_to(2, 0, |e| events.push(e));
+        assert_eq!(f.next_index(), 4);
+        f.skip_to(99, 0, |e| events.push(e));
+        assert_eq!(f.next_index(), 5);
+        assert!(!f.finished());
     }
 
     #[test]

@@ -101,6 +101,9 @@ impl<W: Write> TsvRecorder<W> {
                     mode_name(Mode::Stopped(*r))
                 )?,
                 Event::Resumed => writeln!(self.events, "{now_ns}\tresumed")?,
+                Event::Detour { goal, length_m } => {
+                    writeln!(self.events, "{now_ns}\tdetour\t{goal}\t{length_m:.3}")?
+                }
             }
         }
         Ok(())

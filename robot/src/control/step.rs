@@ -12,6 +12,7 @@ use crate::devices::{EncoderCounts, WheelSpeeds};
 use crate::laser::LaserScan;
 use crate::localize::{Amcl, AmclError, AmclParams};
 use crate::navigate::avoid::{Hl, HlParams, ShelfSide, Twist};
+use crate::navigate::detour::{Detour, DetourParams};
 use shared::geometry::{wrap_angle, Point2, Pose2};
 use shared::map::OccupancyGrid;
 use shared::tour::Tour;
@@ -31,6 +32,7 @@ pub struct ControlConfig {
     pub follow: FollowParams,
     pub hl: HlParams,
     pub amcl: AmclParams,
+    pub detour: DetourParams,
     /// Standard deviations of the initial pose at the dock (x, y in metres, yaw in radians).
     pub init_sigma: [f64; 3],
     /// Localization counts as lost beyond these standard deviations.
@@ -64,6 +66,7 @@ impl Default for ControlConfig {
                 recovery_alpha_fast: 0.0,
                 ..AmclParams::default()
             },
+            detour: DetourParams::default(),
             init_sigma: [0.05, 0.05, 2f64.to_radians()],
             lost_sigma_m: 0.5,
             lost_sigma_rad: 20f64.to_radians(),
@@ -119,10 +122,16 @@ pub enum Event {
     Waypoint(FollowEvent),
     Stopped(StopReason),
     Resumed,
+    /// Blocked, the robot set off on a planned detour to waypoint `goal`.
+    Detour {
+        goal: usize,
+        length_m: f64,
+    },
 }
 
 /// At most this many events per cycle (a cycle passes a handful of waypoints at most).
-pub const MAX_EVENTS: usize = 16;
+/// Room for a detour's end giving up every waypoint it drove past in one cycle.
+pub const MAX_EVENTS: usize = 64;
 
 #[derive(Debug, Clone)]
 pub struct CycleOutput {
@@ -162,6 +171,14 @@ const TURN_FIRST_RAD: f64 = 15.0 * std::f64::consts::PI / 180.0;
 const CARROT_STEPS: usize = 13;
 const CARROT_STRIDE_M: f64 = 0.25;
 
+/// Blocked this long, the robot plans a detour (before trying the manoeuvre), at most this often.
+const REPLAN_EVERY_NS: u64 = 3_000_000_000;
+/// A detour is given up after this long, and ends within this distance of its goal.
+const DETOUR_FOR_NS: u64 = 30_000_000_000;
+const DETOUR_ARRIVE_M: f64 = 0.3;
+/// The pure-pursuit lookahead along a detour.
+const DETOUR_LOOKAHEAD_M: f64 = 0.5;
+
 /// Odometry poses of the last cycles, to read the pose at a scan's time.
 const ODOM_HISTORY: usize = 16;
 
@@ -182,6 +199,14 @@ pub struct Controller {
     unsticking_until: Option<u64>,
     laser_points: Vec<Point2>,
     obstacles: Vec<Point2>,
+    /// The static map, for detours.
+    map: OccupancyGrid,
+    detour: Detour,
+    /// The waypoint an active detour leads to, and when it is given up.
+    detour_goal: Option<(usize, u64)>,
+    last_replan_ns: Option<u64>,
+    /// The tour's next waypoints, handed to the detour planner.
+    ahead: Vec<Point2>,
 }
 
 impl Controller {
@@ -210,6 +235,11 @@ impl Controller {
         let capacity = 1441;
         Ok(Self {
             hl: Hl::new(config.hl),
+            detour: Detour::new(config.detour),
+            detour_goal: None,
+            last_replan_ns: None,
+            ahead: Vec::with_capacity(config.detour.max_lookahead_waypoints),
+            map: map.clone(),
             follower: Follower::new(tour.waypoints.clone(), config.follow, now_ns),
             odometry: Odometry::new(config.wheels),
             config,
@@ -284,6 +314,7 @@ impl Controller {
             self.follower.update(pose, now, |e| {
                 let _ = events.push(Event::Waypoint(e));
             });
+            self.end_detour(pose, now, &mut events);
         }
 
         let (mode, twist) = if self.follower.finished() {
@@ -291,7 +322,7 @@ impl Controller {
         } else if let Some(reason) = self.safety_stop(input, &estimate.cov) {
             (Mode::Stopped(reason), Twist::default())
         } else {
-            self.avoid(pose, dt, now)
+            self.avoid(pose, dt, now, &mut events)
         };
         if mode != self.mode {
             match (self.mode, mode) {
@@ -336,11 +367,81 @@ impl Controller {
         }
     }
 
-    fn avoid(&mut self, pose: Pose2, dt: f64, now: u64) -> (Mode, Twist) {
-        let Some((target, corner_m)) = self.steering_target(pose) else {
+    /// A detour ends when the follower has got past its goal, when the robot arrives (the
+    /// waypoints it drove past are given up, with their shelf length), or when it times out.
+    fn end_detour(&mut self, pose: Pose2, now: u64, events: &mut heapless::Vec<Event, MAX_EVENTS>) {
+        let Some((goal, until)) = self.detour_goal else {
+            return;
+        };
+        if self.follower.next_index() >= goal || self.follower.finished() || now >= until {
+            self.detour_goal = None;
+        } else if self
+            .detour
+            .path()
+            .last()
+            .is_some_and(|end| end.dist(pose.position()) <= DETOUR_ARRIVE_M)
+        {
+            self.follower.skip_to(goal, now, |e| {
+                let _ = events.push(Event::Waypoint(e));
+            });
+            self.detour_goal = None;
+        }
+    }
+
+    /// Plans a detour past whatever blocks the tour ahead; `true` when one was found.
+    fn try_detour(
+        &mut self,
+        pose: Pose2,
+        now: u64,
+        events: &mut heapless::Vec<Event, MAX_EVENTS>,
+    ) -> bool {
+        if self
+            .last_replan_ns
+            .is_some_and(|t| now.saturating_sub(t) < REPLAN_EVERY_NS)
+        {
+            return false;
+        }
+        self.last_replan_ns = Some(now);
+        let next = self.follower.next_index();
+        self.ahead.clear();
+        self.ahead.extend(
+            self.follower.waypoints()[next..]
+                .iter()
+                .take(self.config.detour.max_lookahead_waypoints)
+                .map(|w| Point2::new(w.x, w.y)),
+        );
+        let Some(plan) = self
+            .detour
+            .plan(&self.map, pose, &self.obstacles, &self.ahead)
+        else {
+            return false;
+        };
+        let goal = next + plan.goal;
+        self.detour_goal = Some((goal, now + DETOUR_FOR_NS));
+        let _ = events.push(Event::Detour {
+            goal,
+            length_m: plan.length_m,
+        });
+        true
+    }
+
+    fn avoid(
+        &mut self,
+        pose: Pose2,
+        dt: f64,
+        now: u64,
+        events: &mut heapless::Vec<Event, MAX_EVENTS>,
+    ) -> (Mode, Twist) {
+        let detour_target = self.detour_goal.and_then(|_| {
+            self.detour
+                .carrot(pose.position(), DETOUR_LOOKAHEAD_M)
+                .map(|p| (pose.inverse().transform_point(p), None))
+        });
+        let Some((target, corner_m)) = detour_target.or_else(|| self.steering_target(pose)) else {
             return (Mode::Finished, Twist::default());
         };
         let side = match self.follower.leg() {
+            _ if detour_target.is_some() => ShelfSide::None,
             Leg::Capture => ShelfSide::Right,
             Leg::Transit => ShelfSide::None,
         };
@@ -370,6 +471,10 @@ impl Controller {
         }
         let since = *self.blocked_since.get_or_insert(now);
         if now.saturating_sub(since) >= UNSTICK_AFTER_NS {
+            if self.try_detour(pose, now, events) {
+                self.blocked_since = None;
+                return (Mode::Driving, out.cmd);
+            }
             self.unsticking_until = Some(now + UNSTICK_FOR_NS);
             return (Mode::Driving, self.unstick(target, dt, out.stop));
         }

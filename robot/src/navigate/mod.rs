@@ -2,3 +2,4 @@
 //! controller that drives toward them and around boxes and people seen in the laser scan.
 
 pub mod avoid;
+pub mod detour;
