@@ -158,6 +158,12 @@ impl Follower {
         }
     }
 
+    /// Counts as progress toward the next waypoint: the robot is getting somewhere by another
+    /// way (a detour), so the stall timer must not give the waypoint up meanwhile.
+    pub fn progressing(&mut self, now_ns: u64) {
+        self.best_at_ns = now_ns;
+    }
+
     /// Gives up every waypoint before `index` not reached yet (a detour drove past them), so
     /// that `index` is the next one; the last waypoint is never given up.
     pub fn skip_to(&mut self, index: usize, now_ns: u64, mut emit: impl FnMut(FollowEvent)) {

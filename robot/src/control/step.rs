@@ -204,6 +204,8 @@ pub struct Controller {
     detour: Detour,
     /// The waypoint an active detour leads to, and when it is given up.
     detour_goal: Option<(usize, u64)>,
+    /// The closest the robot has come to the detour's end so far.
+    detour_best_m: f64,
     last_replan_ns: Option<u64>,
     /// The tour's next waypoints, handed to the detour planner.
     ahead: Vec<Point2>,
@@ -237,6 +239,7 @@ impl Controller {
             hl: Hl::new(config.hl),
             detour: Detour::new(config.detour),
             detour_goal: None,
+            detour_best_m: f64::INFINITY,
             last_replan_ns: None,
             ahead: Vec::with_capacity(config.detour.max_lookahead_waypoints),
             map: map.clone(),
@@ -373,18 +376,23 @@ impl Controller {
         let Some((goal, until)) = self.detour_goal else {
             return;
         };
-        if self.follower.next_index() >= goal || self.follower.finished() || now >= until {
-            self.detour_goal = None;
-        } else if self
+        let to_end = self
             .detour
             .path()
             .last()
-            .is_some_and(|end| end.dist(pose.position()) <= DETOUR_ARRIVE_M)
-        {
+            .map_or(0.0, |end| end.dist(pose.position()));
+        if self.follower.next_index() >= goal || self.follower.finished() || now >= until {
+            self.detour_goal = None;
+        } else if to_end <= DETOUR_ARRIVE_M {
             self.follower.skip_to(goal, now, |e| {
                 let _ = events.push(Event::Waypoint(e));
             });
             self.detour_goal = None;
+        } else if to_end < self.detour_best_m - self.config.follow.progress_m {
+            // Driving the detour is progress: the waypoints it leads past are given up when it
+            // arrives, not one stall timeout at a time on the way.
+            self.detour_best_m = to_end;
+            self.follower.progressing(now);
         }
     }
 
@@ -418,6 +426,7 @@ impl Controller {
         };
         let goal = next + plan.goal;
         self.detour_goal = Some((goal, now + DETOUR_FOR_NS));
+        self.detour_best_m = f64::INFINITY;
         let _ = events.push(Event::Detour {
             goal,
             length_m: plan.length_m,
