@@ -1,7 +1,9 @@
 //! Hardware-in-the-loop simulation: fake devices on pseudo-terminals that the real `robot`
 //! binary talks to, and the world they sense.
 
+pub mod catalog;
 pub mod fakes;
 pub mod render;
 pub mod run;
+pub mod stock;
 pub mod world;

@@ -1,15 +1,20 @@
 //! `hil-sim`: run one fake device on a pseudo-terminal until Ctrl-C/SIGTERM, so the real robot
-//! binary (or a third-party client) can be pointed at its link.
+//! binary (or a third-party client) can be pointed at its link; drive a tour in the simulated
+//! store; make the store's product catalog and stock its shelves.
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use hil_sim::catalog::{self, CatalogParams, Preset};
 use hil_sim::fakes::faults::{Fault, Faults};
 use hil_sim::fakes::pty::Pty;
 use hil_sim::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use hil_sim::fakes::runner::run;
 use hil_sim::fakes::utm30lx::Utm30lx;
 use hil_sim::run::{RunConfig, Transport};
+use hil_sim::stock::{self, RestockParams, StockParams};
 use hil_sim::world::scene::RectRoom;
+use robot::plan::planner::PlanParams;
+use robot::plan::shelves::extract_shelves;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::{Arc, Mutex};
@@ -34,6 +39,159 @@ enum Command {
     Motor(DeviceArgs),
     /// Drive one tour in the simulated store (people, boxes, fake devices) and score it.
     Run(RunArgs),
+    /// Generate a synthetic product catalog (catalog.json + templates/*.png).
+    Catalog(CatalogArgs),
+    /// Stock the photographed shelf sides of a store from a catalog (stock.json).
+    Stock(StockArgs),
+}
+
+#[derive(clap::Args)]
+struct CatalogArgs {
+    /// Start from a named size: `model` (64 products, 6 departments) or `aisle` (520, 8).
+    #[arg(long, value_enum)]
+    preset: Option<Preset>,
+    /// Number of products (overrides the preset's).
+    #[arg(long)]
+    products: Option<usize>,
+    /// Number of departments, 1–12 (overrides the preset's).
+    #[arg(long)]
+    departments: Option<usize>,
+    /// Products each related department pair shares (overrides the preset's; default 3).
+    #[arg(long)]
+    shared: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Folder for catalog.json and templates/.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct StockArgs {
+    /// The store map (ROS map_server YAML).
+    #[arg(long)]
+    map: PathBuf,
+    /// The catalog folder (or its catalog.json).
+    #[arg(long)]
+    catalog: PathBuf,
+    /// The tour whose shelf sides are stocked; without it one is planned as `hil-sim run` does.
+    #[arg(long)]
+    tour: Option<PathBuf>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Make a later day of this stocking instead: a few departments resized, moved or swapped.
+    #[arg(long)]
+    restock_of: Option<PathBuf>,
+    /// Number of changes for --restock-of.
+    #[arg(long, default_value_t = 3)]
+    changes: usize,
+    /// Where stock.json goes (with --restock-of, the changes also go to OUT's stem + .changes.json).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn make_catalog(a: CatalogArgs) -> Result<()> {
+    let base = a.preset.unwrap_or(Preset::Model).params(a.seed);
+    let p = CatalogParams {
+        products: a.products.unwrap_or(base.products),
+        departments: a.departments.unwrap_or(base.departments),
+        seed: a.seed,
+        shared: a.shared.unwrap_or(base.shared),
+    };
+    let g = catalog::generate(&p)?;
+    catalog::write(&g, &a.out)?;
+    println!(
+        "{}: {} products in {} departments, {} brand families",
+        g.catalog.name,
+        g.catalog.products.len(),
+        g.catalog.departments.len(),
+        g.families.len()
+    );
+    for (from, into, n) in &g.shared {
+        println!("  {n} {from} products also in {into}");
+    }
+    println!("catalog: {}", a.out.join("catalog.json").display());
+    Ok(())
+}
+
+fn stock_store(a: StockArgs) -> Result<()> {
+    let (catalog, _) = shared::catalog::load_catalog(&a.catalog)?;
+    let map_name = a
+        .map
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let stocking = if let Some(old) = &a.restock_of {
+        let prev = stock::load_stocking(old)?;
+        anyhow::ensure!(
+            prev.map == map_name,
+            "{} was stocked for map {:?}, not {:?}",
+            old.display(),
+            prev.map,
+            map_name
+        );
+        let r = stock::restock(
+            &prev,
+            &catalog,
+            &RestockParams {
+                seed: a.seed,
+                changes: a.changes,
+                ..RestockParams::default()
+            },
+        )?;
+        for c in &r.changes {
+            println!("  {}", serde_json::to_string(c)?);
+        }
+        println!(
+            "{} of {} changes made, {:.2} m of shelf changed department",
+            r.changes.len(),
+            a.changes,
+            r.changed_m()
+        );
+        let path = a.out.with_extension("changes.json");
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        std::fs::write(&path, serde_json::to_string_pretty(&r.changes)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        println!("changes: {}", path.display());
+        r.stocking
+    } else {
+        let map = shared::map_io::load_ros_map(&a.map)?;
+        let shelves = extract_shelves(&map.grid, &PlanParams::default().shelves);
+        anyhow::ensure!(
+            !shelves.is_empty(),
+            "{}: {}",
+            a.map.display(),
+            stock::StockError::NoShelves
+        );
+        let tour = match &a.tour {
+            Some(p) => robot::control::tour_file::read_tour(p)?,
+            None => hil_sim::run::plan(&map.grid, &a.map)?,
+        };
+        let sides = stock::photographed_sides(&tour, &shelves)?;
+        let p = StockParams {
+            seed: a.seed,
+            ..StockParams::default()
+        };
+        stock::stock(&map_name, &shelves, &sides, &catalog, &p)?
+    };
+    stock::save_stocking(&stocking, &a.out)?;
+    let sections: usize = stocking.sides.iter().map(|s| s.sections.len()).sum();
+    let facings: usize = stocking.sides.iter().map(|s| s.facings.len()).sum();
+    let glass: f64 = stocking
+        .sides
+        .iter()
+        .flat_map(|s| &s.glass)
+        .map(|g| g.end_m - g.start_m)
+        .sum();
+    println!(
+        "{} sides, {sections} sections, {facings} facings, {glass:.2} m behind glass",
+        stocking.sides.len()
+    );
+    println!("stock: {}", a.out.display());
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -136,6 +294,8 @@ struct DeviceArgs {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Run(a) => run_tour(a),
+        Command::Catalog(a) => make_catalog(a),
+        Command::Stock(a) => stock_store(a),
         Command::Lidar(a) => run_fake(Fake::Lidar, &a),
         Command::Motor(a) => run_fake(Fake::Motor, &a),
     }

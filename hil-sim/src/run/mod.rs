@@ -114,7 +114,9 @@ pub fn map_and_tour(cfg: &RunConfig) -> Result<(OccupancyGrid, Tour)> {
     Ok((map.grid, tour))
 }
 
-fn plan(grid: &OccupancyGrid, map_path: &Path) -> Result<Tour> {
+/// The tour `hil-sim run` drives when given none (contour mode, the simulator's clearance);
+/// `hil-sim stock` stocks the sides it photographs.
+pub fn plan(grid: &OccupancyGrid, map_path: &Path) -> Result<Tour> {
     let mut params = PlanParams::default();
     params.costs.robot_radius_m = PLAN_RADIUS_M;
     params.segments.robot_radius_m = PLAN_RADIUS_M;
