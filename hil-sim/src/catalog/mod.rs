@@ -192,7 +192,9 @@ fn net_contents(package: Package, w: f64, h: f64, d: f64) -> String {
     let ml = w * h * d * 1e6 * 0.6;
     match package {
         Package::Box => format!("{} CT", ((ml / 8.0).round() as u32).clamp(6, 200)),
-        Package::Bottle | Package::Can => format!("{} ML", (ml / 5.0).round() as u32 * 5),
+        // 12 US fl oz.
+        Package::Can => "355 ML".to_string(),
+        Package::Bottle => format!("{} ML", (ml / 5.0).round() as u32 * 5),
         Package::Tube | Package::Jar | Package::Bag => {
             format!("{} G", (ml / 5.0).round() as u32 * 5)
         }

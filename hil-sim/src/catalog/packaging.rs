@@ -283,9 +283,10 @@ pub fn render(art: &Artwork, w: u32, h: u32) -> RgbImage {
     };
     // Logo in the upper part, centred.
     let top = cap + h / 40;
-    let logo_size = (short * 0.38) as u32;
+    let ly0 = top + h / 7 + h / 60;
+    // The logo leaves at least two fifths of the space above the band for the kind's text.
+    let logo_size = ((short * 0.38) as u32).min(band.0.saturating_sub(ly0) * 3 / 5);
     let lx0 = (w.saturating_sub(logo_size)) / 2;
-    let ly0 = top + h / 7;
     let logo_col = to_rgb(d.logo_colour);
     for y in ly0..(ly0 + logo_size).min(h) {
         for x in lx0..(lx0 + logo_size).min(w) {

@@ -79,6 +79,8 @@ pub enum StockError {
         min_m: f64,
         departments: usize,
     },
+    #[error("department {0:?} found no section of its own between its neighbours: too few sides for this many departments")]
+    Uncovered(String),
     #[error("{name}: {msg}")]
     BadParameter { name: &'static str, msg: String },
     #[error("stock.json was made for catalog {stock:?}, not {catalog:?}")]
@@ -197,7 +199,7 @@ impl Deck {
             self.cards.extend(fresh);
         }
         // Only when there is a single department: it must repeat.
-        self.all[0].clone()
+        self.all.first().cloned().unwrap_or_default()
     }
 }
 
@@ -242,7 +244,7 @@ pub fn stock(
         })
         .collect();
     // A department may continue round the corner where one photographed side meets the next.
-    let continues: Vec<bool> = sides
+    let mut continues: Vec<bool> = sides
         .iter()
         .map(|&(shelf, side)| {
             side > 0
@@ -260,22 +262,23 @@ pub fn stock(
         .iter()
         .map(|&l| section_widths(l, 1, p, &mut rng))
         .collect();
-    let drawn = |widths: &[Vec<f64>], continues: &[bool]| -> usize {
-        widths.iter().map(Vec::len).sum::<usize>() - continues.iter().filter(|c| **c).count()
-    };
-    let mut continues = continues;
-    if capacity.iter().sum::<usize>() < need {
+    let total_capacity: usize = capacity.iter().sum();
+    if total_capacity < need {
         return Err(StockError::TooSmall {
-            sections: capacity.iter().sum(),
+            sections: total_capacity,
             min_m: p.section_m.0,
             departments: need,
         });
     }
-    if capacity.iter().sum::<usize>() - continues.iter().filter(|c| **c).count() < need {
+    let corners = |continues: &[bool]| continues.iter().filter(|c| **c).count();
+    if total_capacity - corners(&continues) < need {
         continues.iter_mut().for_each(|c| *c = false);
     }
+    // Sections that draw a department (a continued one does not).
+    let drawn =
+        |widths: &[Vec<f64>]| widths.iter().map(Vec::len).sum::<usize>() - corners(&continues);
     // Too few sections for every department: split the sides with the widest sections.
-    while drawn(&widths, &continues) < need {
+    while drawn(&widths) < need {
         let Some(i) = (0..widths.len())
             .filter(|&i| widths[i].len() < capacity[i])
             .max_by(|&a, &b| {
@@ -318,7 +321,9 @@ pub fn stock(
             glass: Vec::new(),
         });
     }
-    cover_every_department(&mut out, &deck.all);
+    if let Some(missing) = cover_every_department(&mut out, &deck.all) {
+        return Err(StockError::Uncovered(missing));
+    }
     for s in &mut out {
         s.facings = s
             .sections
@@ -343,35 +348,36 @@ pub fn stock(
 }
 
 /// Gives a department that the draw left out a section of one that appears more than once,
-/// where its neighbours on the side are other departments.
-fn cover_every_department(sides: &mut [SideStock], departments: &[String]) {
+/// where its neighbours on the side are other departments; returns one it could not place.
+fn cover_every_department(sides: &mut [SideStock], departments: &[String]) -> Option<String> {
+    let count = |sides: &[SideStock], d: &str| {
+        sides
+            .iter()
+            .flat_map(|s| &s.sections)
+            .filter(|s| s.department == d)
+            .count()
+    };
     for missing in departments {
-        let count = |sides: &[SideStock], d: &str| {
-            sides
-                .iter()
-                .flat_map(|s| &s.sections)
-                .filter(|s| s.department == d)
-                .count()
-        };
         if count(sides, missing) > 0 {
             continue;
         }
-        let mut target = None;
-        'find: for (si, s) in sides.iter().enumerate() {
-            for k in 0..s.sections.len() {
-                let d = &s.sections[k].department;
-                let left = k.checked_sub(1).map(|j| &s.sections[j].department);
-                let right = s.sections.get(k + 1).map(|x| &x.department);
-                if count(sides, d) > 1 && left != Some(missing) && right != Some(missing) {
-                    target = Some((si, k));
-                    break 'find;
-                }
-            }
-        }
-        if let Some((si, k)) = target {
-            sides[si].sections[k].department = missing.clone();
+        let target = sides.iter().enumerate().find_map(|(si, s)| {
+            (0..s.sections.len())
+                .find(|&k| {
+                    let left = k.checked_sub(1).map(|j| &s.sections[j].department);
+                    let right = s.sections.get(k + 1).map(|x| &x.department);
+                    count(sides, &s.sections[k].department) > 1
+                        && left != Some(missing)
+                        && right != Some(missing)
+                })
+                .map(|k| (si, k))
+        });
+        match target {
+            Some((si, k)) => sides[si].sections[k].department = missing.clone(),
+            None => return Some(missing.clone()),
         }
     }
+    None
 }
 
 /// Puts about `fraction` of the sections behind glass, and at least one longer than two feet
