@@ -280,6 +280,15 @@ fn a_restock_changes_a_few_departments_by_what_it_reports() {
     other.name = "another".into();
     let err = restock(&day1, &other, &RestockParams::default()).unwrap_err();
     assert!(matches!(err, StockError::CatalogMismatch { .. }), "{err}");
+    let mut bare = day1.clone();
+    bare.sides.clear();
+    let err = restock(&bare, &catalog, &RestockParams::default()).unwrap_err();
+    assert!(err.to_string().contains("no sides"), "{err}");
+    let mut odd = day1.clone();
+    let first = odd.sides[0].sections[0].clone();
+    odd.sides[0].sections.insert(0, first);
+    let err = restock(&odd, &catalog, &RestockParams::default()).unwrap_err();
+    assert!(matches!(err, StockError::BadStocking(_)), "{err}");
 }
 
 trait GlassSpans {

@@ -114,6 +114,9 @@ pub fn restock(
             msg: format!("{lo}–{hi} m: need 0 < min ≤ max"),
         });
     }
+    if prev.sides.is_empty() {
+        return Err(StockError::BadStocking("it has no sides".into()));
+    }
     for s in &prev.sides {
         if s.sections.is_empty() || !neighbours_differ(&s.sections) {
             return Err(StockError::BadStocking(format!(
