@@ -9,7 +9,7 @@ use rand::Rng;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Pattern {
-    /// Bands across the face at an angle; period in pixels per unit of the short side.
+    /// Bands across the face at an angle; lengths are fractions of the face's short side.
     Stripes {
         cos: f32,
         sin: f32,
