@@ -16,6 +16,7 @@ pub mod map;
 pub mod map_io;
 pub mod raycast;
 pub mod roboclaw;
+pub mod runlog;
 pub mod scip2;
 pub mod stock;
 pub mod tour;
