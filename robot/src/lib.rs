@@ -8,4 +8,5 @@ pub mod laser;
 pub mod localize;
 pub mod navigate;
 pub mod plan;
+pub mod runlog;
 pub mod synth;

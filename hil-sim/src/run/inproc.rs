@@ -11,14 +11,17 @@ use crate::fakes::runner::{FakeDevice, Injector};
 use crate::fakes::utm30lx::Utm30lx;
 use crate::world::boxes::BoxObstacle;
 use anyhow::{Context, Result};
-use robot::control::live::CycleSink;
+use robot::control::live::{CycleRecord, CycleSink};
 use robot::control::record::TsvRecorder;
 use robot::control::step::{ControlConfig, Controller, CycleInput, Event, Mode, StopReason};
 use robot::control::timing::LoopTiming;
 use robot::laser::LaserScan;
 use robot::localize::carmen::CarmenWriter;
+use robot::runlog::header::{self, RunIdentity};
+use robot::runlog::{RunLogSink, RunLogWriter, WriterConfig};
 use shared::geometry::Pose2;
 use shared::map::OccupancyGrid;
+use shared::runlog::EndReason;
 use shared::tour::Tour;
 use std::io::BufWriter;
 use std::time::{Duration, Instant};
@@ -74,6 +77,15 @@ pub fn run(
 
     // The same record `robot drive` keeps, so both transports leave the same files.
     let mut recorder = TsvRecorder::create_in(&cfg.out.join("robot"))?;
+    // The robot's run log, as `robot drive` writes it, on the simulated clock.
+    let log_dir = cfg.out.join("log");
+    let writer = RunLogWriter::create(
+        &log_dir,
+        run_header(cfg, tour, controller.config())?,
+        WriterConfig::default(),
+    )
+    .with_context(|| format!("cannot start the run log in {}", log_dir.display()))?;
+    let mut runlog = RunLogSink::new(writer);
     let limit_ns = (time_limit_s(cfg, tour) * 1e9) as u64;
     let mut scan = LaserScan {
         ranges: Vec::with_capacity(1081),
@@ -124,8 +136,17 @@ pub fn run(
         let clock = Instant::now();
         let out = controller.step(&input);
         let cycle_ns = u64::try_from(clock.elapsed().as_nanos()).unwrap_or(u64::MAX);
-        timing.record(cycle_ns);
-        recorder.cycle(t, &out, cycle_ns);
+        let missed = timing.record(cycle_ns);
+        let record = CycleRecord {
+            input: &input,
+            out: &out,
+            odometry: controller.odometry_pose(),
+            cycle_start_ns: t,
+            cycle_ns,
+            missed,
+        };
+        recorder.cycle(&record);
+        runlog.cycle(&record);
         motor_host.set_speeds(&mut motor, out.wheels, now, &mut motor_inj)?;
         if let Some(w) = carmen.as_mut() {
             let t_s = t as f64 * 1e-9;
@@ -159,8 +180,19 @@ pub fn run(
             finished = true;
             break;
         }
+        if runlog.halted() {
+            // As on the robot: no driving without a record.
+            break;
+        }
     }
     recorder.finish().context("cannot write the run record")?;
+    runlog
+        .finish(if finished {
+            EndReason::Finished
+        } else {
+            EndReason::Stopped
+        })
+        .with_context(|| format!("cannot finish the run log in {}", log_dir.display()))?;
     if let Some(mut w) = carmen {
         w.flush()?;
     }
@@ -180,4 +212,34 @@ pub fn run(
         ..score(cfg, tour, &tracks, &samples)
     };
     Ok((report, tracks, world.boxes().to_vec()))
+}
+
+/// The run log's header for a simulated run: the robot's identity as `sim`, the run named by
+/// its seed, the clock starting at 0.
+fn run_header(
+    cfg: &RunConfig,
+    tour: &Tour,
+    config: &ControlConfig,
+) -> Result<shared::runlog::Header> {
+    let map = shared::map_io::load_ros_map(&cfg.map)?;
+    let id = RunIdentity {
+        robot_id: "sim".into(),
+        run_id: format!("sim-seed{}", cfg.seed),
+        store_id: cfg
+            .map
+            .file_stem()
+            .map_or_else(|| "store".into(), |s| s.to_string_lossy().into_owned()),
+        map_path: cfg.map.display().to_string(),
+        map_hash: header::map_hash(&cfg.map, &map.image_path)?,
+        start_wall_clock: header::wall_clock_now(),
+        start_monotonic_ns: 0,
+    };
+    Ok(header::build(
+        id,
+        config,
+        tour,
+        cfg.seed,
+        0,
+        header::default_camera(),
+    )?)
 }

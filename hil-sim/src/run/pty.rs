@@ -86,6 +86,8 @@ pub fn run(
         .arg(&motor_link)
         .arg("--out")
         .arg(&robot_out)
+        .arg("--log")
+        .arg(cfg.out.join("log"))
         .arg("--seed")
         .arg(cfg.seed.to_string())
         .arg("--max-duration")

@@ -7,7 +7,12 @@ use crate::control::timing::LoopTiming;
 use crate::control::tour_file::read_tour;
 use crate::devices::roboclaw::{MotorConfig, RoboClaw};
 use crate::devices::scip2::{LidarConfig, Utm30lx};
+use crate::runlog::header::{self, RunIdentity};
+use crate::runlog::{RunLogSink, RunLogWriter, WriterConfig, WriterReport};
 use anyhow::{Context, Result};
+use shared::map_io::RosMap;
+use shared::runlog::{EndReason, Header};
+use shared::tour::Tour;
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -38,6 +43,15 @@ pub struct Args {
     /// Tour speed in m/s (the platform's top speed is 1.4; 0.5 keeps camera frames sharp).
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
+    /// Where the run log goes (default: `OUT/log`); one directory per run.
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+    /// The robot's name in the run log.
+    #[arg(long, default_value = "robot")]
+    pub robot_id: String,
+    /// The store's name in the run log (default: the map file's stem).
+    #[arg(long)]
+    pub store_id: Option<String>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -68,14 +82,14 @@ pub fn run(args: Args) -> Result<()> {
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
 
     let clock = crate::control::clock::MonotonicClock;
-    let mut controller = Controller::new(
-        &map.grid,
-        &tour,
-        config,
-        args.seed,
-        crate::control::clock::Clock::now_ns(&clock),
-    )?;
+    let start_ns = crate::control::clock::Clock::now_ns(&clock);
+    let mut controller = Controller::new(&map.grid, &tour, config, args.seed, start_ns)?;
     let mut recorder = TsvRecorder::create_in(&args.out)?;
+    let log_dir = args.log.clone().unwrap_or_else(|| args.out.join("log"));
+    let header = run_header(&args, &map, &tour, controller.config(), start_ns)?;
+    let writer = RunLogWriter::create(&log_dir, header, WriterConfig::default())
+        .with_context(|| format!("cannot start the run log in {}", log_dir.display()))?;
+    let mut runlog = RunLogSink::new(writer);
     let mut timing = LoopTiming::new(controller.config().period_ns);
     eprintln!(
         "robot drive: {} waypoints, {:.1} m planned",
@@ -89,10 +103,24 @@ pub fn run(args: Args) -> Result<()> {
         &stop,
         args.max_duration.map(Duration::from_secs_f64),
         &mut timing,
-        &mut recorder,
+        &mut [&mut recorder, &mut runlog],
     );
     recorder.finish().context("cannot write the run record")?;
-    write_summary(&args, &controller, &summary, &timing)?;
+    let end = if summary.finished {
+        EndReason::Finished
+    } else {
+        EndReason::Stopped
+    };
+    let log = runlog
+        .finish(end)
+        .with_context(|| format!("cannot finish the run log in {}", log_dir.display()))?;
+    write_summary(&args, &controller, &summary, &timing, &log)?;
+    if summary.halted {
+        eprintln!(
+            "robot drive: stopped: the run log ended ({})",
+            log.end.as_ref().map_or_else(String::new, |r| r.describe())
+        );
+    }
     eprintln!(
         "robot drive: {} after {:.1} s, {} cycles, p99 {:.2} ms, {} deadline misses",
         if summary.finished {
@@ -113,6 +141,7 @@ fn write_summary(
     controller: &Controller,
     summary: &LiveSummary,
     timing: &LoopTiming,
+    log: &WriterReport,
 ) -> Result<()> {
     let (skipped_m, skipped) = controller.follower().skipped();
     let json = serde_json::json!({
@@ -131,8 +160,46 @@ fn write_summary(
         "waypoints_done": controller.follower().next_index(),
         "skipped_waypoints": skipped,
         "skipped_m": skipped_m,
+        "log_records": log.records,
+        "log_bytes": log.bytes,
+        "log_segments": log.segments,
+        "log_frames_dropped": log.frames_dropped,
+        "log_records_dropped": log.records_dropped,
+        "log_end": log.end.as_ref().map(|r| r.describe()),
     });
     let p = args.out.join("summary.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
         .with_context(|| format!("cannot write {}", p.display()))
+}
+
+fn run_header(
+    args: &Args,
+    map: &RosMap,
+    tour: &Tour,
+    config: &ControlConfig,
+    start_ns: u64,
+) -> Result<Header> {
+    let wall = header::wall_clock_now();
+    let store_id = args.store_id.clone().unwrap_or_else(|| {
+        args.map
+            .file_stem()
+            .map_or_else(|| "store".into(), |s| s.to_string_lossy().into_owned())
+    });
+    let id = RunIdentity {
+        run_id: format!("{}-{}", args.robot_id, header::compact_stamp(&wall)),
+        robot_id: args.robot_id.clone(),
+        store_id,
+        map_path: args.map.display().to_string(),
+        map_hash: header::map_hash(&args.map, &map.image_path)?,
+        start_wall_clock: wall,
+        start_monotonic_ns: start_ns,
+    };
+    Ok(header::build(
+        id,
+        config,
+        tour,
+        args.seed,
+        start_ns,
+        header::default_camera(),
+    )?)
 }

@@ -10,6 +10,7 @@ use super::step::{Controller, CycleInput, CycleOutput, Mode};
 use super::timing::LoopTiming;
 use crate::devices::{EncoderCounts, Lidar, Scan, WheelDrive};
 use crate::laser::LaserScan;
+use shared::geometry::Pose2;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -18,15 +19,34 @@ use std::time::Duration;
 /// retried inside the driver).
 const MOTOR_FAULT_AFTER: u32 = 3;
 
+/// One cycle as the run's records see it.
+#[derive(Debug, Clone, Copy)]
+pub struct CycleRecord<'a> {
+    pub input: &'a CycleInput<'a>,
+    pub out: &'a CycleOutput,
+    /// The controller's odometry pose after the step.
+    pub odometry: Pose2,
+    pub cycle_start_ns: u64,
+    pub cycle_ns: u64,
+    pub missed: bool,
+}
+
 /// Receives every cycle (the run's record); called after the wheel command went out.
 pub trait CycleSink {
-    fn cycle(&mut self, now_ns: u64, out: &CycleOutput, cycle_ns: u64);
+    fn cycle(&mut self, c: &CycleRecord);
+    /// True once the sink can no longer record (the run log's storage is full or too slow):
+    /// the robot must stop rather than drive unrecorded.
+    fn halted(&self) -> bool {
+        false
+    }
 }
 
 #[derive(Debug, Clone, Default)]
 pub struct LiveSummary {
     pub finished: bool,
     pub interrupted: bool,
+    /// A sink could no longer record.
+    pub halted: bool,
     pub scans: u64,
     pub lidar_errors: u64,
     pub motor_errors: u64,
@@ -66,7 +86,7 @@ pub fn run<L, D>(
     stop: &AtomicBool,
     max_duration: Option<Duration>,
     timing: &mut LoopTiming,
-    sink: &mut dyn CycleSink,
+    sinks: &mut [&mut dyn CycleSink],
 ) -> LiveSummary
 where
     L: Lidar + Send + 'static,
@@ -158,7 +178,8 @@ where
         }
         let end = clock.now_ns();
         let cycle_ns = end - cycle_start;
-        if timing.record(cycle_ns) {
+        let missed = timing.record(cycle_ns);
+        if missed {
             eprintln!(
                 "robot drive: cycle took {:.1} ms, over the {:.1} ms period ({} misses so far)",
                 cycle_ns as f64 * 1e-6,
@@ -166,9 +187,23 @@ where
                 timing.misses()
             );
         }
-        sink.cycle(input.now_ns, &out, cycle_ns);
+        let record = CycleRecord {
+            input: &input,
+            out: &out,
+            odometry: controller.odometry_pose(),
+            cycle_start_ns: cycle_start,
+            cycle_ns,
+            missed,
+        };
+        for sink in sinks.iter_mut() {
+            sink.cycle(&record);
+        }
         if out.mode == Mode::Finished {
             summary.finished = true;
+            break;
+        }
+        if sinks.iter().any(|s| s.halted()) {
+            summary.halted = true;
             break;
         }
         next += period;

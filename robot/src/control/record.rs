@@ -1,9 +1,9 @@
 //! The drive's plain-text record: one line per cycle (`poses.tsv`) and one per event
 //! (`events.tsv`), so the simulator can score a run of the real binary against its ground truth
-//! and an engineer can plot it. (The crash-safe binary run log comes on top of this.)
+//! and an engineer can plot it. The crash-safe binary run log (`crate::runlog`) records everything else.
 
 use super::follow::FollowEvent;
-use super::live::CycleSink;
+use super::live::{CycleRecord, CycleSink};
 use super::step::{CycleOutput, Event, Mode, StopReason};
 use shared::geometry::Pose2;
 use std::io::{self, BufRead, Write};
@@ -108,9 +108,9 @@ impl<W: Write> TsvRecorder<W> {
 }
 
 impl<W: Write> CycleSink for TsvRecorder<W> {
-    fn cycle(&mut self, now_ns: u64, out: &CycleOutput, cycle_ns: u64) {
+    fn cycle(&mut self, c: &CycleRecord) {
         if self.error.is_none() {
-            self.error = self.write(now_ns, out, cycle_ns).err();
+            self.error = self.write(c.input.now_ns, c.out, c.cycle_ns).err();
         }
     }
 }
@@ -219,10 +219,26 @@ mod tests {
             events: heapless::Vec::new(),
         };
         out.events.push(Event::Resumed).unwrap();
-        rec.cycle(25_000_000, &out, 1234);
+        let cycle = |now_ns: u64, out: &CycleOutput, cycle_ns: u64, rec: &mut TsvRecorder<_>| {
+            let input = crate::control::step::CycleInput {
+                now_ns,
+                scan: None,
+                encoders: None,
+                device_fault: false,
+            };
+            rec.cycle(&CycleRecord {
+                input: &input,
+                out,
+                odometry: Pose2::default(),
+                cycle_start_ns: now_ns,
+                cycle_ns,
+                missed: false,
+            });
+        };
+        cycle(25_000_000, &out, 1234, &mut rec);
         out.mode = Mode::Driving;
         out.events.clear();
-        rec.cycle(50_000_000, &out, 999);
+        cycle(50_000_000, &out, 999, &mut rec);
         rec.finish().unwrap();
         let poses = read_poses(&pp).unwrap();
         assert_eq!(poses.len(), 2);

@@ -17,7 +17,7 @@ use shared::map::OccupancyGrid;
 use shared::tour::Tour;
 
 /// Every cycle's knobs; the defaults are the robot's.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct ControlConfig {
     /// Loop period: 25 ms, the UTM-30LX's scan period.
     pub period_ns: u64,

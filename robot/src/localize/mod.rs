@@ -20,7 +20,7 @@ pub use amcl::Amcl;
 use shared::geometry::Pose2;
 
 /// How the beams of one scan combine into a particle's weight.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum BeamCombination {
     /// The product of the per-beam likelihoods (Thrun's table 6.3), summed in log space.
     LogProduct,
@@ -30,7 +30,7 @@ pub enum BeamCombination {
 }
 
 /// The filter's knobs. `Default` holds our defaults; docs/amcl.md says why each was chosen.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AmclParams {
     /// Particle count bounds for KLD-sampling.
     pub min_particles: usize,

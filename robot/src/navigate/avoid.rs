@@ -18,7 +18,7 @@ use shared::geometry::Point2;
 
 /// Tuning of [`Hl`]. Non-finite or out-of-range values are replaced by the defaults in
 /// [`Hl::new`], so a bad configuration cannot make the controller misbehave.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct HlParams {
     /// Radius of the disc that covers the footprint.
     pub robot_radius_m: f64,
