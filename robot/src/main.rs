@@ -31,6 +31,13 @@ enum Command {
     Drive(robot::cmd::drive::Args),
     /// Localize offline: run AMCL over a CARMEN log on a map and write the pose at every scan.
     Localize(robot::cmd::localize::Args),
+    /// Inspect a run log: summary, integrity check and salvage, MCAP export.
+    Log {
+        #[command(subcommand)]
+        command: robot::cmd::log::Command,
+    },
+    /// Rerun a run log's control inputs through the control step and check its outputs match.
+    Replay(robot::cmd::replay::Args),
 }
 
 #[derive(Subcommand)]
@@ -49,5 +56,7 @@ fn main() -> Result<()> {
         Command::Probe(a) => robot::cmd::probe::run(a),
         Command::Drive(a) => robot::cmd::drive::run(a),
         Command::Localize(a) => robot::cmd::localize::run(a),
+        Command::Log { command } => robot::cmd::log::run(command),
+        Command::Replay(a) => robot::cmd::replay::run(a),
     }
 }

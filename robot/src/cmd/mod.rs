@@ -2,7 +2,9 @@
 
 pub mod drive;
 pub mod localize;
+pub mod log;
 pub mod plan;
 pub mod probe;
+pub mod replay;
 pub mod solve;
 pub mod synth;

@@ -2,10 +2,12 @@
 //! queue, salvage of segments a crash left open, the reader, the control loop's sink that turns
 //! each cycle into records, and replay of a log through the control step.
 
+pub mod export;
 pub mod header;
 pub mod reader;
 pub mod replay;
 pub mod sink;
+pub mod summary;
 pub mod writer;
 
 #[cfg(test)]
