@@ -1,1 +1,11 @@
-//! The docking-station service. Built out by the log/dock and recognition issues.
+//! The docking-station service: robots upload finished run-log segments over a resumable
+//! protocol; stored segments are queued for ingestion in a SQLite job queue drained by a worker
+//! pool; a JSON API (with its OpenAPI description) shows robots, runs, segments and jobs.
+
+pub mod api;
+pub mod auth;
+pub mod db;
+pub mod jobs;
+pub mod openapi;
+pub mod server;
+pub mod upload;

@@ -19,3 +19,4 @@ pub mod roboclaw;
 pub mod scip2;
 pub mod stock;
 pub mod tour;
+pub mod upload;

@@ -1,0 +1,197 @@
+//! Read-only JSON views. They carry no secrets (robots are listed without tokens) and are open to
+//! the store LAN, like the dock's other operator pages.
+
+use std::sync::Arc;
+
+use axum::extract::{Path, Query, State};
+use axum::Json;
+use rusqlite::{Connection, OptionalExtension};
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+use super::error::ApiError;
+use super::AppState;
+use crate::auth::{self, RobotInfo};
+
+/// A robot's run.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct RunInfo {
+    pub id: i64,
+    pub robot: String,
+    pub name: String,
+    pub created_ms: i64,
+    /// Segments stored (complete and verified).
+    pub segments: i64,
+}
+
+/// A stored segment.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct SegmentInfo {
+    pub id: i64,
+    pub robot: String,
+    pub run: String,
+    pub name: String,
+    pub size: i64,
+    pub sha256: String,
+    pub stored_ms: i64,
+}
+
+/// A job of the queue.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct JobInfo {
+    pub id: i64,
+    pub kind: String,
+    /// pending, running, done or dead.
+    pub state: String,
+    pub attempts: i64,
+    pub max_attempts: i64,
+    pub last_error: Option<String>,
+    pub created_ms: i64,
+    /// When a pending job may next run (after its backoff).
+    pub run_after_ms: i64,
+    pub finished_ms: Option<i64>,
+}
+
+/// Filter of the job list.
+#[derive(Debug, Deserialize, IntoParams)]
+pub struct JobFilter {
+    /// Only jobs in this state.
+    pub state: Option<String>,
+    /// Only jobs of this kind.
+    pub kind: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/v1/robots", tag = "views",
+    responses((status = 200, body = Vec<RobotInfo>)))]
+pub async fn robots(State(s): State<Arc<AppState>>) -> Result<Json<Vec<RobotInfo>>, ApiError> {
+    Ok(Json(
+        s.db.call(|c| auth::list_robots(c).map_err(ApiError::from))
+            .await?,
+    ))
+}
+
+fn query_runs(c: &Connection) -> Result<Vec<RunInfo>, ApiError> {
+    let mut st = c.prepare(
+        "SELECT r.id, b.name, r.name, r.created_ms,
+                (SELECT COUNT(*) FROM segments s WHERE s.run_id = r.id)
+         FROM runs r JOIN robots b ON b.id = r.robot_id ORDER BY r.id",
+    )?;
+    let rows = st.query_map([], |r| {
+        Ok(RunInfo {
+            id: r.get(0)?,
+            robot: r.get(1)?,
+            name: r.get(2)?,
+            created_ms: r.get(3)?,
+            segments: r.get(4)?,
+        })
+    })?;
+    Ok(rows.collect::<Result<_, _>>()?)
+}
+
+#[utoipa::path(get, path = "/api/v1/runs", tag = "views",
+    responses((status = 200, body = Vec<RunInfo>)))]
+pub async fn runs(State(s): State<Arc<AppState>>) -> Result<Json<Vec<RunInfo>>, ApiError> {
+    Ok(Json(s.db.call(|c| query_runs(c)).await?))
+}
+
+fn query_segments(c: &Connection, run: Option<i64>) -> Result<Vec<SegmentInfo>, ApiError> {
+    let mut st = c.prepare(
+        "SELECT s.id, b.name, r.name, s.name, s.size, s.sha256, s.stored_ms
+         FROM segments s JOIN runs r ON r.id = s.run_id JOIN robots b ON b.id = r.robot_id
+         WHERE ?1 IS NULL OR s.run_id = ?1 ORDER BY s.id",
+    )?;
+    let rows = st.query_map([run], |r| {
+        Ok(SegmentInfo {
+            id: r.get(0)?,
+            robot: r.get(1)?,
+            run: r.get(2)?,
+            name: r.get(3)?,
+            size: r.get(4)?,
+            sha256: r.get(5)?,
+            stored_ms: r.get(6)?,
+        })
+    })?;
+    Ok(rows.collect::<Result<_, _>>()?)
+}
+
+#[utoipa::path(get, path = "/api/v1/segments", tag = "views",
+    responses((status = 200, body = Vec<SegmentInfo>)))]
+pub async fn segments(State(s): State<Arc<AppState>>) -> Result<Json<Vec<SegmentInfo>>, ApiError> {
+    Ok(Json(s.db.call(|c| query_segments(c, None)).await?))
+}
+
+#[utoipa::path(get, path = "/api/v1/runs/{id}/segments", tag = "views",
+    params(("id" = i64, Path, description = "Run id")),
+    responses((status = 200, body = Vec<SegmentInfo>), (status = 404, body = shared::upload::ErrorBody)))]
+pub async fn run_segments(
+    State(s): State<Arc<AppState>>,
+    Path(id): Path<i64>,
+) -> Result<Json<Vec<SegmentInfo>>, ApiError> {
+    Ok(Json(
+        s.db.call(move |c| {
+            let exists: Option<i64> = c
+                .query_row("SELECT id FROM runs WHERE id = ?1", [id], |r| r.get(0))
+                .optional()?;
+            exists.ok_or_else(|| ApiError::not_found("run"))?;
+            query_segments(c, Some(id))
+        })
+        .await?,
+    ))
+}
+
+const JOB_COLUMNS: &str =
+    "id, kind, state, attempts, max_attempts, last_error, created_ms, run_after_ms, finished_ms";
+
+fn job_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobInfo> {
+    Ok(JobInfo {
+        id: r.get(0)?,
+        kind: r.get(1)?,
+        state: r.get(2)?,
+        attempts: r.get(3)?,
+        max_attempts: r.get(4)?,
+        last_error: r.get(5)?,
+        created_ms: r.get(6)?,
+        run_after_ms: r.get(7)?,
+        finished_ms: r.get(8)?,
+    })
+}
+
+#[utoipa::path(get, path = "/api/v1/jobs", tag = "views", params(JobFilter),
+    responses((status = 200, body = Vec<JobInfo>)))]
+pub async fn jobs(
+    State(s): State<Arc<AppState>>,
+    Query(f): Query<JobFilter>,
+) -> Result<Json<Vec<JobInfo>>, ApiError> {
+    Ok(Json(
+        s.db.call(move |c| {
+            let mut st = c.prepare(&format!(
+                "SELECT {JOB_COLUMNS} FROM jobs
+                 WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR kind = ?2) ORDER BY id"
+            ))?;
+            let rows = st.query_map((f.state, f.kind), job_row)?;
+            Ok::<_, ApiError>(rows.collect::<Result<Vec<_>, _>>()?)
+        })
+        .await?,
+    ))
+}
+
+#[utoipa::path(get, path = "/api/v1/jobs/{id}", tag = "views",
+    params(("id" = i64, Path, description = "Job id")),
+    responses((status = 200, body = JobInfo), (status = 404, body = shared::upload::ErrorBody)))]
+pub async fn job(
+    State(s): State<Arc<AppState>>,
+    Path(id): Path<i64>,
+) -> Result<Json<JobInfo>, ApiError> {
+    Ok(Json(
+        s.db.call(move |c| {
+            c.query_row(
+                &format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?1"),
+                [id],
+                job_row,
+            )
+            .optional()?
+            .ok_or_else(|| ApiError::not_found("job"))
+        })
+        .await?,
+    ))
+}

@@ -1,0 +1,153 @@
+//! Numbered schema migrations. A migration is never edited once released: add a new one.
+
+use rusqlite::Connection;
+
+use super::DbError;
+
+/// Migrations in order; migration `i` brings the schema to version `i + 1`.
+const MIGRATIONS: &[&str] = &[
+    // 1: robots, runs, uploads, segments and the job queue.
+    "CREATE TABLE robots (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL UNIQUE,
+        token_sha256 BLOB NOT NULL,
+        created_ms INTEGER NOT NULL
+    );
+    CREATE TABLE runs (
+        id INTEGER PRIMARY KEY,
+        robot_id INTEGER NOT NULL REFERENCES robots(id),
+        name TEXT NOT NULL,
+        created_ms INTEGER NOT NULL,
+        UNIQUE (robot_id, name)
+    );
+    CREATE TABLE uploads (
+        id INTEGER PRIMARY KEY,
+        robot_id INTEGER NOT NULL REFERENCES robots(id),
+        run_id INTEGER NOT NULL REFERENCES runs(id),
+        segment_name TEXT NOT NULL,
+        client_name TEXT NOT NULL,
+        size INTEGER NOT NULL,
+        sha256 TEXT NOT NULL,
+        offset INTEGER NOT NULL DEFAULT 0,
+        created_ms INTEGER NOT NULL,
+        completed_ms INTEGER,
+        UNIQUE (robot_id, segment_name)
+    );
+    CREATE TABLE segments (
+        id INTEGER PRIMARY KEY,
+        upload_id INTEGER NOT NULL UNIQUE REFERENCES uploads(id),
+        run_id INTEGER NOT NULL REFERENCES runs(id),
+        name TEXT NOT NULL,
+        path TEXT NOT NULL,
+        size INTEGER NOT NULL,
+        sha256 TEXT NOT NULL,
+        stored_ms INTEGER NOT NULL
+    );
+    CREATE TABLE jobs (
+        id INTEGER PRIMARY KEY,
+        kind TEXT NOT NULL,
+        payload TEXT NOT NULL,
+        unique_key TEXT UNIQUE,
+        state TEXT NOT NULL CHECK (state IN ('pending', 'running', 'done', 'dead')),
+        attempts INTEGER NOT NULL DEFAULT 0,
+        max_attempts INTEGER NOT NULL,
+        run_after_ms INTEGER NOT NULL,
+        lease_holder TEXT,
+        lease_expires_ms INTEGER,
+        last_error TEXT,
+        created_ms INTEGER NOT NULL,
+        finished_ms INTEGER
+    );
+    CREATE INDEX jobs_claimable ON jobs (state, kind, run_after_ms);",
+];
+
+/// The version this build brings a database to.
+pub const SCHEMA_VERSION: i64 = MIGRATIONS.len() as i64;
+
+/// Applies the migrations the database lacks, each in its own transaction with its version row.
+pub fn migrate(conn: &Connection) -> Result<(), DbError> {
+    conn.execute_batch(
+        "CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL, applied_ms INTEGER NOT NULL)",
+    )?;
+    let current: i64 = conn.query_row(
+        "SELECT COALESCE(MAX(version), 0) FROM schema_version",
+        [],
+        |r| r.get(0),
+    )?;
+    if current > SCHEMA_VERSION {
+        return Err(DbError::TooNew {
+            found: current,
+            supported: SCHEMA_VERSION,
+        });
+    }
+    for (i, sql) in MIGRATIONS.iter().enumerate().skip(current as usize) {
+        // IMMEDIATE: two processes opening a fresh database must not both migrate it.
+        conn.execute_batch("BEGIN IMMEDIATE")?;
+        let applied: i64 = conn.query_row(
+            "SELECT COALESCE(MAX(version), 0) FROM schema_version",
+            [],
+            |r| r.get(0),
+        )?;
+        let version = i as i64 + 1;
+        let result = if applied >= version {
+            Ok(())
+        } else {
+            conn.execute_batch(sql).and_then(|()| {
+                conn.execute(
+                    "INSERT INTO schema_version (version, applied_ms) VALUES (?1, ?2)",
+                    (version, super::now_ms()),
+                )
+                .map(drop)
+            })
+        };
+        match result {
+            Ok(()) => conn.execute_batch("COMMIT")?,
+            Err(e) => {
+                let _ = conn.execute_batch("ROLLBACK");
+                return Err(e.into());
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn migrating_twice_keeps_one_version_row_per_migration() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("dock.sqlite");
+        drop(super::super::open(&path).unwrap());
+        let conn = super::super::open(&path).unwrap();
+        let (n, max): (i64, i64) = conn
+            .query_row(
+                "SELECT COUNT(*), MAX(version) FROM schema_version",
+                [],
+                |r| Ok((r.get(0)?, r.get(1)?)),
+            )
+            .unwrap();
+        assert_eq!((n, max), (SCHEMA_VERSION, SCHEMA_VERSION));
+        let mode: String = conn
+            .query_row("PRAGMA journal_mode", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(mode, "wal");
+    }
+
+    #[test]
+    fn a_newer_database_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("dock.sqlite");
+        drop(super::super::open(&path).unwrap());
+        {
+            let c = Connection::open(&path).unwrap();
+            c.execute("INSERT INTO schema_version VALUES (99, 0)", [])
+                .unwrap();
+        }
+        assert!(matches!(
+            super::super::open(&path),
+            Err(DbError::TooNew { found: 99, .. })
+        ));
+    }
+}
