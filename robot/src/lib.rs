@@ -9,3 +9,4 @@ pub mod localize;
 pub mod navigate;
 pub mod plan;
 pub mod synth;
+pub mod upload;

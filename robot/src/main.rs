@@ -31,6 +31,8 @@ enum Command {
     Drive(robot::cmd::drive::Args),
     /// Localize offline: run AMCL over a CARMEN log on a map and write the pose at every scan.
     Localize(robot::cmd::localize::Args),
+    /// Upload finished run-log segments to the dock (resumable; deletes them after its receipt).
+    Upload(robot::cmd::upload::Args),
 }
 
 #[derive(Subcommand)]
@@ -49,5 +51,6 @@ fn main() -> Result<()> {
         Command::Probe(a) => robot::cmd::probe::run(a),
         Command::Drive(a) => robot::cmd::drive::run(a),
         Command::Localize(a) => robot::cmd::localize::run(a),
+        Command::Upload(a) => robot::cmd::upload::run(a),
     }
 }

@@ -28,7 +28,7 @@ pub const MAX_NAME_LEN: usize = 64;
 pub struct CreateUpload {
     /// The run the segment belongs to; scoped to the authenticated robot.
     pub run_id: String,
-    /// Unique per robot; uploading the same id again is idempotent.
+    /// Unique within the run; uploading the same id again is idempotent.
     pub segment_id: String,
     /// File name on the robot, informative only (never used as a path by the dock).
     pub name: String,

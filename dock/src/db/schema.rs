@@ -31,7 +31,7 @@ const MIGRATIONS: &[&str] = &[
         offset INTEGER NOT NULL DEFAULT 0,
         created_ms INTEGER NOT NULL,
         completed_ms INTEGER,
-        UNIQUE (robot_id, segment_name)
+        UNIQUE (run_id, segment_name)
     );
     CREATE TABLE segments (
         id INTEGER PRIMARY KEY,

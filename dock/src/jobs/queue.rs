@@ -200,3 +200,149 @@ pub fn fail(
     };
     Ok(n == 1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn queue() -> (tempfile::TempDir, Connection) {
+        let dir = tempfile::tempdir().unwrap();
+        let conn = crate::db::open(&dir.path().join("q.sqlite")).unwrap();
+        conn.execute_batch("CREATE TABLE results (key TEXT PRIMARY KEY, n INTEGER NOT NULL)")
+            .unwrap();
+        (dir, conn)
+    }
+
+    fn add(conn: &mut Connection, key: Option<&str>, max_attempts: u32) -> bool {
+        let tx = conn.transaction().unwrap();
+        let added = enqueue(&tx, "k", "{}", key, max_attempts, 0).unwrap();
+        tx.commit().unwrap();
+        added
+    }
+
+    fn state(conn: &Connection, id: i64) -> (String, u32) {
+        conn.query_row(
+            "SELECT state, attempts FROM jobs WHERE id = ?1",
+            [id],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_unique_key_queues_the_work_once() {
+        let (_d, mut c) = queue();
+        assert!(add(&mut c, Some("a"), 3));
+        assert!(!add(&mut c, Some("a"), 3));
+        assert!(add(&mut c, None, 3));
+        assert!(add(&mut c, None, 3));
+        let n: i64 = c
+            .query_row("SELECT COUNT(*) FROM jobs", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(n, 3);
+    }
+
+    #[test]
+    fn an_expired_lease_lets_another_worker_claim_and_heartbeats_keep_it() {
+        let (_d, mut c) = queue();
+        add(&mut c, None, 5);
+        let a = claim(&mut c, &["k"], "A", 100, 0).unwrap().unwrap();
+        assert_eq!(a.attempt, 1);
+        assert_eq!(claim(&mut c, &["k"], "B", 100, 50).unwrap(), None);
+        assert!(heartbeat(&c, a.id, "A", 100, 90).unwrap());
+        assert_eq!(
+            claim(&mut c, &["k"], "B", 100, 150).unwrap(),
+            None,
+            "heartbeat extended to 190"
+        );
+        let b = claim(&mut c, &["k"], "B", 100, 191).unwrap().unwrap();
+        assert_eq!((b.id, b.attempt), (a.id, 2));
+        assert!(
+            !heartbeat(&c, a.id, "A", 100, 200).unwrap(),
+            "A lost its lease"
+        );
+        assert_eq!(claim(&mut c, &["other"], "C", 100, 10_000).unwrap(), None);
+    }
+
+    #[test]
+    fn a_stale_worker_cannot_complete_or_fail_and_writes_nothing() {
+        let (_d, mut c) = queue();
+        add(&mut c, None, 5);
+        let a = claim(&mut c, &["k"], "A", 100, 0).unwrap().unwrap();
+        let b = claim(&mut c, &["k"], "B", 100, 101).unwrap().unwrap();
+        let write = |tx: &Transaction<'_>| {
+            tx.execute(
+                "INSERT INTO results VALUES ('x', 1) ON CONFLICT (key) DO UPDATE SET n = n + 1",
+                [],
+            )?;
+            Ok(())
+        };
+        assert!(!complete(&mut c, a.id, "A", 150, write).unwrap());
+        assert!(!fail(&c, a.id, "A", "late", &RetryPolicy::default(), 150).unwrap());
+        let n: i64 = c
+            .query_row("SELECT COUNT(*) FROM results", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(n, 0);
+        assert!(complete(&mut c, b.id, "B", 150, write).unwrap());
+        assert_eq!(state(&c, b.id), ("done".into(), 2));
+        let n: i64 = c
+            .query_row("SELECT n FROM results", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(n, 1);
+        // A holder whose lease lapsed (even unclaimed) cannot complete either.
+        add(&mut c, None, 5);
+        let d = claim(&mut c, &["k"], "D", 100, 1000).unwrap().unwrap();
+        assert!(!complete(&mut c, d.id, "D", 1101, |_| Ok(())).unwrap());
+    }
+
+    #[test]
+    fn failures_back_off_exponentially_then_go_dead() {
+        let p = RetryPolicy {
+            max_attempts: 3,
+            base_delay_ms: 100,
+            max_delay_ms: 150,
+        };
+        assert_eq!(
+            (p.delay_ms(1), p.delay_ms(2), p.delay_ms(3)),
+            (100, 150, 150)
+        );
+        let unbounded = RetryPolicy {
+            max_delay_ms: i64::MAX,
+            ..p
+        };
+        assert_eq!(unbounded.delay_ms(4), 800);
+        let (_d, mut c) = queue();
+        add(&mut c, None, 3);
+        let j = claim(&mut c, &["k"], "A", 1000, 0).unwrap().unwrap();
+        assert!(fail(&c, j.id, "A", "boom 1", &p, 10).unwrap());
+        assert_eq!(state(&c, j.id), ("pending".into(), 1));
+        assert_eq!(
+            claim(&mut c, &["k"], "A", 1000, 109).unwrap(),
+            None,
+            "backing off"
+        );
+        let j = claim(&mut c, &["k"], "A", 1000, 110).unwrap().unwrap();
+        assert!(fail(&c, j.id, "A", "boom 2", &p, 120).unwrap());
+        assert_eq!(claim(&mut c, &["k"], "A", 1000, 269).unwrap(), None);
+        let j = claim(&mut c, &["k"], "A", 1000, 270).unwrap().unwrap();
+        assert_eq!(j.attempt, 3);
+        assert!(fail(&c, j.id, "A", "boom 3", &p, 300).unwrap());
+        assert_eq!(state(&c, j.id), ("dead".into(), 3));
+        let err: String = c
+            .query_row("SELECT last_error FROM jobs WHERE id = ?1", [j.id], |r| {
+                r.get(0)
+            })
+            .unwrap();
+        assert_eq!(err, "boom 3");
+        assert_eq!(claim(&mut c, &["k"], "A", 1000, 1_000_000).unwrap(), None);
+    }
+
+    #[test]
+    fn a_lease_expiring_on_the_last_attempt_is_dead() {
+        let (_d, mut c) = queue();
+        add(&mut c, None, 1);
+        let j = claim(&mut c, &["k"], "A", 100, 0).unwrap().unwrap();
+        assert_eq!(claim(&mut c, &["k"], "B", 100, 500).unwrap(), None);
+        assert_eq!(state(&c, j.id), ("dead".into(), 1));
+    }
+}

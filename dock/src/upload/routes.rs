@@ -31,7 +31,7 @@ use crate::auth::Robot;
         (status = 200, description = "Existing upload: its offset, or its receipt when complete", body = UploadStatus),
         (status = 400, description = "Invalid name or digest", body = ErrorBody),
         (status = 401, description = "Missing or unknown token", body = ErrorBody),
-        (status = 409, description = "Segment id known with another run, size or digest", body = ErrorBody),
+        (status = 409, description = "Segment id known in this run with another size or digest", body = ErrorBody),
         (status = 413, description = "Segment larger than the dock accepts", body = ErrorBody),
     )
 )]

@@ -3,7 +3,7 @@
 //! cut short by a crash or a disconnect) are cut off before the next chunk is appended.
 
 use std::fs::{File, OpenOptions};
-use std::io::Read;
+use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use rusqlite::{Connection, OptionalExtension, TransactionBehavior};
@@ -94,15 +94,14 @@ pub fn create(
     let tx = conn
         .transaction_with_behavior(TransactionBehavior::Immediate)
         .map_err(DbError::from)?;
-    if let Some(existing) = find(&tx, robot, &req.segment_id)? {
-        if existing.sha256 != req.sha256 || existing.size != req.size || existing.run != req.run_id
-        {
+    if let Some(existing) = find(&tx, robot, &req.run_id, &req.segment_id)? {
+        if existing.sha256 != req.sha256 || existing.size != req.size {
             return Err(ApiError::new(
                 axum::http::StatusCode::CONFLICT,
                 "segment_conflict",
                 format!(
-                    "segment {} was announced with another run, size or SHA-256",
-                    req.segment_id
+                    "segment {} of run {} was announced with another size or SHA-256",
+                    req.segment_id, req.run_id
                 ),
             ));
         }
@@ -164,11 +163,16 @@ fn row(r: &rusqlite::Row<'_>) -> rusqlite::Result<Upload> {
     })
 }
 
-fn find(conn: &Connection, robot: &Robot, segment: &str) -> Result<Option<Upload>, DbError> {
+fn find(
+    conn: &Connection,
+    robot: &Robot,
+    run: &str,
+    segment: &str,
+) -> Result<Option<Upload>, DbError> {
     Ok(conn
         .query_row(
-            &format!("{SELECT} WHERE u.robot_id = ?1 AND u.segment_name = ?2"),
-            (robot.id, segment),
+            &format!("{SELECT} WHERE u.robot_id = ?1 AND r.name = ?2 AND u.segment_name = ?3"),
+            (robot.id, run, segment),
             row,
         )
         .optional()?)
@@ -215,6 +219,8 @@ pub fn open_at(path: &Path, offset: u64) -> std::io::Result<File> {
     if len > offset {
         file.set_len(offset)?;
     }
+    let mut file = file;
+    file.seek(SeekFrom::Start(offset))?;
     Ok(file)
 }
 

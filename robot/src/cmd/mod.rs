@@ -6,3 +6,4 @@ pub mod plan;
 pub mod probe;
 pub mod solve;
 pub mod synth;
+pub mod upload;
