@@ -504,3 +504,58 @@ fn the_openapi_description_lists_the_routes() {
     assert!(upload["patch"].is_object() && upload["head"].is_object());
     assert!(doc["components"]["schemas"]["Receipt"].is_object());
 }
+
+#[test]
+fn a_segment_file_that_lost_bytes_resumes_from_what_it_still_holds() {
+    let data = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let token = add_robot(data.path(), "r1");
+    let dock = TestDock::start(config(data.path()), Registry::new());
+    let path = write_segment(logs.path(), "run-6", "seg-0", 150_000, 6);
+    let seg = Segment::describe(&path).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    let agent = agent();
+    let (_, body) = create(&agent, &dock.url(), &token, &request(&seg));
+    let st: UploadStatus = serde_json::from_str(&body).unwrap();
+    for at in [0usize, 50_000] {
+        let c = &bytes[at..at + 50_000];
+        let s = patch(
+            &agent,
+            &dock.url(),
+            &token,
+            st.upload_id,
+            at as u64,
+            &to_hex(&sha256(c)),
+            c,
+        );
+        assert_eq!(s, 204);
+    }
+    // As after a power loss: the file lost its unsynced tail.
+    let stored = data.path().join("segments/r1/run-6/seg-0.rlog");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .open(&stored)
+        .unwrap()
+        .set_len(70_000)
+        .unwrap();
+    let c = &bytes[100_000..150_000];
+    let s = patch(
+        &agent,
+        &dock.url(),
+        &token,
+        st.upload_id,
+        100_000,
+        &to_hex(&sha256(c)),
+        c,
+    );
+    assert_eq!(s, 409);
+    assert_eq!(
+        head_offset(&agent, &dock.url(), &token, st.upload_id),
+        (200, Some(70_000))
+    );
+    let receipt = uploader(&dock.url(), &token, 64 << 10)
+        .upload(&seg, &mut |_| {})
+        .unwrap();
+    assert_eq!(receipt.sha256, seg.sha256);
+    assert_eq!(std::fs::read(&stored).unwrap(), bytes);
+}

@@ -178,12 +178,25 @@ pub async fn append(
         .with_offset(upload.offset));
     }
     let path = state.data_dir.join(upload.relative_path(&robot.name));
-    let file = {
+    let (file, held) = {
         let path = path.clone();
         tokio::task::spawn_blocking(move || store::open_at(&path, offset))
             .await
             .map_err(|e| ApiError::internal(e.to_string()))??
     };
+    if held < offset {
+        drop(file);
+        state
+            .db
+            .call(move |c| store::rewind(c, id, held).map_err(ApiError::from))
+            .await?;
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "offset_mismatch",
+            format!("the segment file holds only {held} bytes: continue there"),
+        )
+        .with_offset(held));
+    }
     let room = (upload.size - offset).min(state.limits.max_chunk_bytes);
     let received = receive(&state, body, file, room, upload.size - offset).await;
     let (file, written, digest) = match received {

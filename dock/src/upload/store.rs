@@ -199,29 +199,34 @@ pub fn advance(conn: &Connection, id: i64, from: u64, to: u64) -> Result<bool, D
 }
 
 /// Opens the upload's file for appending at `offset`, cutting off unverified bytes past it.
-pub fn open_at(path: &Path, offset: u64) -> std::io::Result<File> {
+/// Returns the file and the offset it can continue at: less than `offset` only when the file
+/// lost bytes it had (a power loss before they reached the disk).
+pub fn open_at(path: &Path, offset: u64) -> std::io::Result<(File, u64)> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    let file = OpenOptions::new()
+    let mut file = OpenOptions::new()
         .create(true)
         .truncate(false)
         .read(true)
         .write(true)
         .open(path)?;
     let len = file.metadata()?.len();
-    if len < offset {
-        return Err(std::io::Error::other(format!(
-            "{} holds {len} bytes, fewer than its recorded offset {offset}",
-            path.display()
-        )));
-    }
     if len > offset {
         file.set_len(offset)?;
     }
-    let mut file = file;
-    file.seek(SeekFrom::Start(offset))?;
-    Ok(file)
+    let at = len.min(offset);
+    file.seek(SeekFrom::Start(at))?;
+    Ok((file, at))
+}
+
+/// Moves an upload's offset back to what its file still holds.
+pub fn rewind(conn: &Connection, id: i64, to: u64) -> Result<(), DbError> {
+    conn.execute(
+        "UPDATE uploads SET offset = ?2 WHERE id = ?1 AND offset > ?2 AND completed_ms IS NULL",
+        (id, to_i64(to)),
+    )?;
+    Ok(())
 }
 
 /// SHA-256 of a file, lowercase hex.
