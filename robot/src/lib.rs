@@ -8,5 +8,6 @@ pub mod laser;
 pub mod localize;
 pub mod navigate;
 pub mod plan;
+pub mod runlog;
 pub mod synth;
 pub mod upload;
