@@ -105,9 +105,15 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("listening on {}", a.listen))?;
         println!("listening on {}", listener.local_addr()?);
-        // The ingestion handler (run-log parsing) is registered here once it exists; until
-        // then ingest jobs wait in the queue.
-        let registry = dock::jobs::Registry::new();
+        // Recognition jobs are queued by ingestion and wait for the recognition handler.
+        let data_dir = a.data.clone();
+        let ingest_config = dock::ingest::IngestConfig::default();
+        let registry = dock::jobs::Registry::new().register(
+            dock::jobs::ingest::INGEST,
+            dock::jobs::ingest::handler(move |input| {
+                dock::ingest::ingest_segment(input, &data_dir, &ingest_config)
+            }),
+        );
         server::serve(listener, config, registry, server::shutdown_signal()).await?;
         Ok(())
     })

@@ -5,6 +5,7 @@
 pub mod api;
 pub mod auth;
 pub mod db;
+pub mod ingest;
 pub mod jobs;
 pub mod openapi;
 pub mod server;

@@ -59,6 +59,33 @@ const MIGRATIONS: &[&str] = &[
         finished_ms INTEGER
     );
     CREATE INDEX jobs_claimable ON jobs (state, kind, run_after_ms);",
+    // 2: ingestion results: camera frames synced to poses, and the scans kept for their depth.
+    "CREATE TABLE scans (
+        id INTEGER PRIMARY KEY,
+        segment_id INTEGER NOT NULL REFERENCES segments(id),
+        seq INTEGER NOT NULL,
+        stamp_ns INTEGER NOT NULL,
+        angle_min REAL NOT NULL,
+        angle_increment REAL NOT NULL,
+        range_max REAL NOT NULL,
+        ranges_f32le BLOB NOT NULL,
+        UNIQUE (segment_id, seq)
+    );
+    CREATE TABLE frames (
+        id INTEGER PRIMARY KEY,
+        segment_id INTEGER NOT NULL REFERENCES segments(id),
+        seq INTEGER NOT NULL,
+        stamp_ns INTEGER NOT NULL,
+        path TEXT NOT NULL,
+        width INTEGER NOT NULL,
+        height INTEGER NOT NULL,
+        x REAL, y REAL, theta REAL,
+        cov_json TEXT,
+        pose_gap_ns INTEGER,
+        flag TEXT NOT NULL CHECK (flag IN ('ok', 'no_pose', 'pose_gap', 'covariance')),
+        scan_id INTEGER REFERENCES scans(id),
+        UNIQUE (segment_id, seq)
+    );",
 ];
 
 /// The version this build brings a database to.
