@@ -10,3 +10,4 @@ pub mod navigate;
 pub mod plan;
 pub mod runlog;
 pub mod synth;
+pub mod upload;

@@ -38,6 +38,8 @@ enum Command {
     },
     /// Rerun a run log's control inputs through the control step and check its outputs match.
     Replay(robot::cmd::replay::Args),
+    /// Upload finished run-log segments to the dock (resumable; deletes them after its receipt).
+    Upload(robot::cmd::upload::Args),
 }
 
 #[derive(Subcommand)]
@@ -58,5 +60,6 @@ fn main() -> Result<()> {
         Command::Localize(a) => robot::cmd::localize::run(a),
         Command::Log { command } => robot::cmd::log::run(command),
         Command::Replay(a) => robot::cmd::replay::run(a),
+        Command::Upload(a) => robot::cmd::upload::run(a),
     }
 }

@@ -20,3 +20,4 @@ pub mod runlog;
 pub mod scip2;
 pub mod stock;
 pub mod tour;
+pub mod upload;

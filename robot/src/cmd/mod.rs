@@ -8,3 +8,4 @@ pub mod probe;
 pub mod replay;
 pub mod solve;
 pub mod synth;
+pub mod upload;
