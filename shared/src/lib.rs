@@ -9,6 +9,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+pub mod camera_link;
 pub mod catalog;
 pub mod geometry;
 pub mod map;
