@@ -1,6 +1,7 @@
 //! Hardware-in-the-loop simulation: fake devices on pseudo-terminals that the real `robot`
 //! binary talks to, and the world they sense.
 
+pub mod camera;
 pub mod fakes;
 pub mod render;
 pub mod run;
