@@ -2,7 +2,8 @@
 //! and JPEG encoding, at 640×480 and 1280×1024, looking at a densely stocked 6 m shelf side
 //! (five rows of facings, a glass span, a box and a person in view) from 0.61 m at 0.5 m/s.
 //!
-//! `cargo bench -p hil-sim --bench camera` (env `CAMERA_FRAMES`, default 30 per size).
+//! `cargo bench -p hil-sim --bench camera` (env `CAMERA_FRAMES`, default 30 per size;
+//! `CAMERA_SAVE=DIR` writes each size's first frame there as a JPEG to look at).
 
 use hil_sim::camera::{calibration, CameraParams, CameraView, SceneAssets, SimCamera};
 use hil_sim::world::boxes::BoxObstacle;
@@ -129,7 +130,9 @@ fn main() -> Result<(), Box<dyn Error>> {
     }
     let walls = Arc::new(WallMap::new(Arc::new(grid)));
     let t = Instant::now();
-    let assets = Arc::new(SceneAssets::from_images(walls, &stocking, &catalog, &images)?);
+    let assets = Arc::new(SceneAssets::from_images(
+        walls, &stocking, &catalog, &images,
+    )?);
     println!(
         "assets: {} facings, {} templates prepared in {:.1} ms",
         stocking.sides[0].facings.len(),
@@ -164,8 +167,15 @@ fn main() -> Result<(), Box<dyn Error>> {
             let img = cam.render(&view, i as f64 * 0.1);
             render_ms.push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            bytes += cam.encode(&img)?.len();
+            let jpeg = cam.encode(&img)?;
             encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            bytes += jpeg.len();
+            if let (0, Some(dir)) = (i, std::env::var_os("CAMERA_SAVE")) {
+                std::fs::write(
+                    std::path::Path::new(&dir).join(format!("camera_{w}x{h}.jpg")),
+                    &jpeg,
+                )?;
+            }
         }
         let q = |v: &mut Vec<f64>, p: f64| {
             v.sort_by(f64::total_cmp);

@@ -34,6 +34,80 @@ enum Command {
     Motor(DeviceArgs),
     /// Drive one tour in the simulated store (people, boxes, fake devices) and score it.
     Run(RunArgs),
+    /// Render what the simulated camera sees from one robot pose.
+    Render(RenderArgs),
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// The store map (ROS map_server YAML).
+    #[arg(long)]
+    map: PathBuf,
+    /// The stocking ground truth (`stock.json`).
+    #[arg(long)]
+    stock: PathBuf,
+    /// The product catalog: its folder or its `catalog.json`.
+    #[arg(long)]
+    catalog: PathBuf,
+    /// The robot's pose in the map frame: X,Y,YAW (metres, radians).
+    #[arg(long, allow_hyphen_values = true)]
+    pose: String,
+    /// Image size, WIDTHxHEIGHT (65° horizontal field of view, the paper's mounting).
+    #[arg(long, default_value = "640x480")]
+    size: String,
+    /// Forward speed for the motion blur, m/s.
+    #[arg(long, default_value_t = 0.0)]
+    speed: f64,
+    /// Seed of the sensor noise and exposure drift.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Time of the frame, s (the exposure drift and noise depend on it).
+    #[arg(long, default_value_t = 0.0)]
+    time: f64,
+    /// Output image; PNG or JPEG by its extension.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn render_frame(a: RenderArgs) -> Result<()> {
+    use hil_sim::camera::{calibration, load_stocking, parse_size, CameraParams, CameraView};
+    let nums: Vec<f64> = a
+        .pose
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<f64>| v.len() == 3 && v.iter().all(|x| x.is_finite()))
+        .with_context(|| format!("--pose {:?}: expected X,Y,YAW (three numbers)", a.pose))?;
+    let (w, h) = parse_size(&a.size)
+        .filter(|(w, h)| *w <= 8192 && *h <= 8192)
+        .with_context(|| format!("--size {:?}: expected WIDTHxHEIGHT, e.g. 640x480", a.size))?;
+    anyhow::ensure!(
+        a.speed.is_finite() && a.time.is_finite(),
+        "--speed and --time must be numbers"
+    );
+    let map = shared::map_io::load_ros_map(&a.map)?;
+    let stocking = load_stocking(&a.stock)?;
+    let (catalog, dir) = shared::catalog::load_catalog(&a.catalog)?;
+    let walls = Arc::new(hil_sim::world::store::WallMap::new(Arc::new(map.grid)));
+    let assets = hil_sim::camera::SceneAssets::load(walls, &stocking, &catalog, &dir)?;
+    let params = CameraParams {
+        seed: a.seed,
+        ..CameraParams::default()
+    };
+    let cam = hil_sim::camera::SimCamera::new(calibration(w, h), Arc::new(assets), params)?;
+    let view = CameraView {
+        pose: shared::geometry::Pose2::new(nums[0], nums[1], nums[2]),
+        speed_mps: a.speed,
+        ..CameraView::default()
+    };
+    let started = Instant::now();
+    let img = cam.render(&view, a.time);
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    img.save(&a.out)
+        .with_context(|| format!("cannot write {}", a.out.display()))?;
+    println!("{w}x{h} rendered in {ms:.1} ms: {}", a.out.display());
+    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -136,6 +210,7 @@ struct DeviceArgs {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Command::Run(a) => run_tour(a),
+        Command::Render(a) => render_frame(a),
         Command::Lidar(a) => run_fake(Fake::Lidar, &a),
         Command::Motor(a) => run_fake(Fake::Motor, &a),
     }

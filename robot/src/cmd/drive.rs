@@ -1,5 +1,7 @@
 //! `robot drive`: run one tour on real (or pseudo-terminal) devices and record it.
 
+use crate::camera::capture::{self, CaptureConfig, CaptureStats, CaptureThread};
+use crate::camera::{CameraDevice, CameraRequest};
 use crate::control::live::{self, LiveSummary};
 use crate::control::record::TsvRecorder;
 use crate::control::step::{ControlConfig, Controller, NOMINAL_WHEELS};
@@ -9,7 +11,7 @@ use crate::devices::roboclaw::{MotorConfig, RoboClaw};
 use crate::devices::scip2::{LidarConfig, Utm30lx};
 use anyhow::{Context, Result};
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -38,6 +40,13 @@ pub struct Args {
     /// Tour speed in m/s (the platform's top speed is 1.4; 0.5 keeps camera frames sharp).
     #[arg(long, default_value_t = 0.5)]
     pub speed: f64,
+    /// A camera to capture from while driving: `v4l2:/dev/video0` or `sim:SOCKET` (the
+    /// simulator's camera). Frames are counted, not recorded.
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second taken from the camera.
+    #[arg(long, default_value_t = 10.0)]
+    pub camera_rate: f64,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -67,6 +76,11 @@ pub fn run(args: Args) -> Result<()> {
         .connect()
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
 
+    let camera = match &args.camera {
+        Some(dev) => Some(start_camera(dev, args.camera_rate)?),
+        None => None,
+    };
+
     let clock = crate::control::clock::MonotonicClock;
     let mut controller = Controller::new(
         &map.grid,
@@ -91,8 +105,23 @@ pub fn run(args: Args) -> Result<()> {
         &mut timing,
         &mut recorder,
     );
+    let camera = camera.map(|(thread, bytes)| (thread.stop(), bytes.load(Ordering::Relaxed)));
     recorder.finish().context("cannot write the run record")?;
-    write_summary(&args, &controller, &summary, &timing)?;
+    write_summary(&args, &controller, &summary, &timing, camera.as_ref())?;
+    if let Some((stats, bytes)) = &camera {
+        eprintln!(
+            "robot drive: camera {} frames ({:.1} MB), {} errors, {} disconnects{}",
+            stats.frames,
+            *bytes as f64 / 1e6,
+            stats.errors,
+            stats.disconnects,
+            stats
+                .last_error
+                .as_ref()
+                .map(|e| format!(" (last: {e})"))
+                .unwrap_or_default()
+        );
+    }
     eprintln!(
         "robot drive: {} after {:.1} s, {} cycles, p99 {:.2} ms, {} deadline misses",
         if summary.finished {
@@ -108,14 +137,41 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// The camera thread with a sink that only counts bytes (the run log takes its place later).
+fn start_camera(device: &str, rate_hz: f64) -> Result<(CaptureThread, Arc<AtomicU64>)> {
+    anyhow::ensure!(
+        rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 120.0,
+        "--camera-rate {rate_hz} is outside (0, 120]"
+    );
+    let dev: CameraDevice = device.parse()?;
+    let cam = dev
+        .open(CameraRequest {
+            rate_hz,
+            ..CameraRequest::default()
+        })
+        .with_context(|| format!("camera {device}"))?;
+    let bytes = Arc::new(AtomicU64::new(0));
+    let counted = Arc::clone(&bytes);
+    let config = CaptureConfig {
+        rate_hz,
+        ..CaptureConfig::default()
+    };
+    let thread = capture::spawn(cam, config, move |f| {
+        counted.fetch_add(f.jpeg.len() as u64, Ordering::Relaxed);
+    })
+    .context("cannot start the camera thread")?;
+    Ok((thread, bytes))
+}
+
 fn write_summary(
     args: &Args,
     controller: &Controller,
     summary: &LiveSummary,
     timing: &LoopTiming,
+    camera: Option<&(CaptureStats, u64)>,
 ) -> Result<()> {
     let (skipped_m, skipped) = controller.follower().skipped();
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "finished": summary.finished,
         "interrupted": summary.interrupted,
         "duration_s": summary.duration_s,
@@ -132,6 +188,12 @@ fn write_summary(
         "skipped_waypoints": skipped,
         "skipped_m": skipped_m,
     });
+    if let Some((stats, bytes)) = camera {
+        json["camera_frames"] = stats.frames.into();
+        json["camera_bytes"] = (*bytes).into();
+        json["camera_errors"] = stats.errors.into();
+        json["camera_disconnects"] = stats.disconnects.into();
+    }
     let p = args.out.join("summary.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
         .with_context(|| format!("cannot write {}", p.display()))
