@@ -3,7 +3,9 @@
 //! (five rows of facings, a glass span, a box and a person in view) from 0.61 m at 0.5 m/s.
 //!
 //! `cargo bench -p hil-sim --bench camera` (env `CAMERA_FRAMES`, default 30 per size;
-//! `CAMERA_SAVE=DIR` writes each size's first frame there as a JPEG to look at).
+//! `CAMERA_SAVE=DIR` writes each size's first frame there as a PNG to look at). Times are the
+//! thread's CPU time (CLOCK_THREAD_CPUTIME_ID), which other processes on a shared machine
+//! disturb far less than wall time; wall time is printed beside them.
 
 use hil_sim::camera::{calibration, CameraParams, CameraView, SceneAssets, SimCamera};
 use hil_sim::world::boxes::BoxObstacle;
@@ -109,6 +111,14 @@ fn store(rng: &mut ChaCha8Rng) -> (Stocking, Catalog, HashMap<String, Vec<RgbIma
     (stocking, catalog, images)
 }
 
+/// This thread's CPU time, ms.
+fn cpu_ms() -> f64 {
+    match nix::time::clock_gettime(nix::time::ClockId::CLOCK_THREAD_CPUTIME_ID) {
+        Ok(ts) => ts.tv_sec() as f64 * 1e3 + ts.tv_nsec() as f64 * 1e-6,
+        Err(_) => 0.0,
+    }
+}
+
 fn main() -> Result<(), Box<dyn Error>> {
     let frames: usize = std::env::var("CAMERA_FRAMES")
         .ok()
@@ -146,6 +156,7 @@ fn main() -> Result<(), Box<dyn Error>> {
             CameraParams::default(),
         )?;
         let (mut render_ms, mut encode_ms, mut bytes) = (Vec::new(), Vec::new(), 0usize);
+        let mut wall_ms = Vec::new();
         for i in 0..frames {
             // Driving along the face (heading −x, camera to the right looks at +y).
             let x = 5.0 - 0.05 * i as f64;
@@ -163,28 +174,47 @@ fn main() -> Result<(), Box<dyn Error>> {
                     radius: 0.2,
                 }],
             };
-            let t = Instant::now();
+            let (t, c) = (Instant::now(), cpu_ms());
             let img = cam.render(&view, i as f64 * 0.1);
-            render_ms.push(t.elapsed().as_secs_f64() * 1e3);
-            let t = Instant::now();
+            render_ms.push(cpu_ms() - c);
+            wall_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            let c = cpu_ms();
             let jpeg = cam.encode(&img)?;
-            encode_ms.push(t.elapsed().as_secs_f64() * 1e3);
+            encode_ms.push(cpu_ms() - c);
             bytes += jpeg.len();
             if let (0, Some(dir)) = (i, std::env::var_os("CAMERA_SAVE")) {
-                std::fs::write(
-                    std::path::Path::new(&dir).join(format!("camera_{w}x{h}.jpg")),
-                    &jpeg,
-                )?;
+                img.save(std::path::Path::new(&dir).join(format!("camera_{w}x{h}.png")))?;
             }
         }
+        let ideal = SimCamera::new(
+            calibration(w, h),
+            Arc::clone(&assets),
+            CameraParams::ideal(),
+        )?;
+        let mut ideal_ms: Vec<f64> = (0..frames.min(10))
+            .map(|i| {
+                let view = CameraView {
+                    pose: Pose2::new(5.0 - 0.05 * i as f64, 3.0 - 0.61, std::f64::consts::PI),
+                    ..CameraView::default()
+                };
+                let c = cpu_ms();
+                let _ = ideal.render(&view, 0.0);
+                cpu_ms() - c
+            })
+            .collect();
         let q = |v: &mut Vec<f64>, p: f64| {
             v.sort_by(f64::total_cmp);
             v[((v.len() - 1) as f64 * p).round() as usize]
         };
         println!(
-            "{w}x{h}: render p50 {:.1} ms p90 {:.1} ms; JPEG q{} p50 {:.1} ms p90 {:.1} ms, {:.0} kB/frame ({frames} frames)",
+            "{w}x{h}: ray casting and shading alone (no blur, drift, noise) CPU p50 {:.1} ms",
+            q(&mut ideal_ms, 0.5)
+        );
+        println!(
+            "{w}x{h}: render CPU p50 {:.1} ms p90 {:.1} ms (wall p50 {:.1} ms); JPEG q{} CPU p50 {:.1} ms p90 {:.1} ms, {:.0} kB/frame ({frames} frames)",
             q(&mut render_ms, 0.5),
             q(&mut render_ms, 0.9),
+            q(&mut wall_ms, 0.5),
             CameraParams::default().jpeg_quality,
             q(&mut encode_ms, 0.5),
             q(&mut encode_ms, 0.9),

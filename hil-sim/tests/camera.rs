@@ -378,7 +378,16 @@ fn bad_inputs_are_errors_not_panics() {
         exposure_s: -1.0,
         ..CameraParams::default()
     };
-    assert!(SimCamera::new(calibration(64, 48), assets, params).is_err());
+    assert!(SimCamera::new(calibration(64, 48), Arc::clone(&assets), params).is_err());
+    // A pose that is not a number renders something, never panics.
+    let cam = SimCamera::new(calibration(64, 48), assets, CameraParams::default()).unwrap();
+    let mut v = view(f64::NAN);
+    v.speed_mps = f64::INFINITY;
+    v.people = vec![Circle {
+        center: Point2::new(f64::NAN, 0.0),
+        radius: 0.2,
+    }];
+    assert_eq!(cam.render(&v, f64::NAN).dimensions(), (64, 48));
 }
 
 #[test]
@@ -449,4 +458,24 @@ fn the_socket_link_round_trips_frames_and_survives_a_simulator_restart() {
     assert!(f.stamp_ns > last_stamp);
     assert_eq!(server.connections(), 1);
     server.stop();
+}
+
+#[test]
+fn a_robot_that_stops_reading_does_not_stall_the_server() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("camera.sock");
+    let s = stocking(vec![facing("stripes", 1.8, 0.35)], vec![]);
+    let cam = camera(&s, calibration(640, 480), CameraParams::default());
+    let config = ServerConfig {
+        path: path.clone(),
+        rate_hz: 100.0,
+    };
+    let server = CameraServer::spawn(&config, cam, || view(1.85)).unwrap();
+    // Connected, never reading: the socket's buffer fills within a few dozen frames.
+    let _silent = std::os::unix::net::UnixStream::connect(&path).unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let t = std::time::Instant::now();
+    server.stop();
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(!path.exists(), "the socket file is removed");
 }

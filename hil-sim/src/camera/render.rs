@@ -511,11 +511,15 @@ impl SimCamera {
                     prefix[x + 1][ch] = prefix[x][ch] + f64::from(row[x][ch]);
                 }
             }
-            // The integral of the row (piecewise constant) up to `p`, clamped at the ends.
-            let at = |p: f64, ch: usize| {
-                let p = p.clamp(0.0, w as f64);
+            // The integral of the row (piecewise constant) up to `p` ∈ [0, w].
+            let at = |p: f64| {
                 let i = (p.floor() as usize).min(w - 1);
-                prefix[i][ch] + (p - i as f64) * (prefix[i + 1][ch] - prefix[i][ch])
+                let (lo, hi, f) = (prefix[i], prefix[i + 1], p - i as f64);
+                [
+                    lo[0] + f * (hi[0] - lo[0]),
+                    lo[1] + f * (hi[1] - lo[1]),
+                    lo[2] + f * (hi[2] - lo[2]),
+                ]
             };
             for x in 0..w {
                 let len = (tr / f64::from(drow[x]).max(0.05) + rot).min(w as f64);
@@ -524,8 +528,10 @@ impl SimCamera {
                 }
                 let c = x as f64 + 0.5;
                 let (a, b) = ((c - len / 2.0).max(0.0), (c + len / 2.0).min(w as f64));
+                let (ia, ib) = (at(a), at(b));
+                let inv = 1.0 / (b - a);
                 for (ch, v) in row[x].iter_mut().enumerate() {
-                    *v = ((at(b, ch) - at(a, ch)) / (b - a)) as f32;
+                    *v = ((ib[ch] - ia[ch]) * inv) as f32;
                 }
             }
         }

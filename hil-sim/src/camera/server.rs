@@ -15,6 +15,9 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+/// Longest a frame may take to leave; a robot that reads slower than this is disconnected.
+const WRITE_TIMEOUT: Duration = Duration::from_secs(1);
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ServerConfig {
     pub path: PathBuf,
@@ -89,6 +92,11 @@ impl CameraServer {
                         }
                     };
                     clients_t.fetch_add(1, Ordering::Relaxed);
+                    // A robot that stops reading is dropped rather than stalling the server
+                    // (and its stop).
+                    if stream.set_write_timeout(Some(WRITE_TIMEOUT)).is_err() {
+                        continue;
+                    }
                     let k = camera.calibration().intrinsics;
                     let hello = Message::Hello {
                         version: CAMERA_LINK_VERSION,
