@@ -1,5 +1,7 @@
 //! `robot drive`: run one tour on real (or pseudo-terminal) devices and record it.
 
+use crate::camera::capture::{self, CaptureConfig, CaptureStats, CaptureThread};
+use crate::camera::{CameraDevice, CameraRequest};
 use crate::control::live::{self, LiveSummary};
 use crate::control::record::TsvRecorder;
 use crate::control::step::{ControlConfig, Controller, NOMINAL_WHEELS};
@@ -11,10 +13,11 @@ use crate::runlog::header::{self, RunIdentity};
 use crate::runlog::{RunLogSink, RunLogWriter, WriterConfig, WriterReport};
 use anyhow::{Context, Result};
 use shared::map_io::RosMap;
-use shared::runlog::{EndReason, Header};
+use shared::runlog::{CameraFrame, EndReason, Header};
 use shared::tour::Tour;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -52,6 +55,13 @@ pub struct Args {
     /// The store's name in the run log (default: the map file's stem).
     #[arg(long)]
     pub store_id: Option<String>,
+    /// A camera to capture from while driving: `v4l2:/dev/video0` or `sim:SOCKET` (the
+    /// simulator's camera). Its frames go into the run log.
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Frames per second taken from the camera.
+    #[arg(long, default_value_t = 10.0)]
+    pub camera_rate: f64,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -81,6 +91,14 @@ pub fn run(args: Args) -> Result<()> {
         .connect()
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
 
+    let (camera, frames) = match &args.camera {
+        Some(dev) => {
+            let (thread, dropped, frames) = start_camera(dev, args.camera_rate)?;
+            (Some((thread, dropped)), Some(frames))
+        }
+        None => (None, None),
+    };
+
     let clock = crate::control::clock::MonotonicClock;
     let start_ns = crate::control::clock::Clock::now_ns(&clock);
     let mut controller = Controller::new(&map.grid, &tour, config, args.seed, start_ns)?;
@@ -90,6 +108,9 @@ pub fn run(args: Args) -> Result<()> {
     let writer = RunLogWriter::create(&log_dir, header, WriterConfig::default())
         .with_context(|| format!("cannot start the run log in {}", log_dir.display()))?;
     let mut runlog = RunLogSink::new(writer);
+    if let Some(frames) = frames {
+        runlog = runlog.with_frames(frames);
+    }
     let mut timing = LoopTiming::new(controller.config().period_ns);
     eprintln!(
         "robot drive: {} waypoints, {:.1} m planned",
@@ -105,6 +126,7 @@ pub fn run(args: Args) -> Result<()> {
         &mut timing,
         &mut [&mut recorder, &mut runlog],
     );
+    let camera = camera.map(|(thread, dropped)| (thread.stop(), dropped.load(Ordering::Relaxed)));
     recorder.finish().context("cannot write the run record")?;
     let end = if summary.finished {
         EndReason::Finished
@@ -114,11 +136,25 @@ pub fn run(args: Args) -> Result<()> {
     let log = runlog
         .finish(end)
         .with_context(|| format!("cannot finish the run log in {}", log_dir.display()))?;
-    write_summary(&args, &controller, &summary, &timing, &log)?;
+    write_summary(&args, &controller, &summary, &timing, &log, camera.as_ref())?;
     if summary.halted {
         eprintln!(
             "robot drive: stopped: the run log ended ({})",
             log.end.as_ref().map_or_else(String::new, |r| r.describe())
+        );
+    }
+    if let Some((stats, dropped)) = &camera {
+        eprintln!(
+            "robot drive: camera {} frames, {} dropped before the log, {} errors, {} disconnects{}",
+            stats.frames,
+            dropped,
+            stats.errors,
+            stats.disconnects,
+            stats
+                .last_error
+                .as_ref()
+                .map(|e| format!(" (last: {e})"))
+                .unwrap_or_default()
         );
     }
     eprintln!(
@@ -136,15 +172,59 @@ pub fn run(args: Args) -> Result<()> {
     Ok(())
 }
 
+/// Frames waiting for the control loop to hand them to the run log; more than this and the
+/// camera's own frames are dropped (and counted) before they reach it.
+const FRAME_QUEUE: usize = 8;
+
+/// The camera thread, feeding a bounded queue the run-log sink drains every cycle.
+fn start_camera(
+    device: &str,
+    rate_hz: f64,
+) -> Result<(CaptureThread, Arc<AtomicU64>, Receiver<CameraFrame>)> {
+    anyhow::ensure!(
+        rate_hz.is_finite() && rate_hz > 0.0 && rate_hz <= 120.0,
+        "--camera-rate {rate_hz} is outside (0, 120]"
+    );
+    let dev: CameraDevice = device.parse()?;
+    let cam = dev
+        .open(CameraRequest {
+            rate_hz,
+            ..CameraRequest::default()
+        })
+        .with_context(|| format!("camera {device}"))?;
+    let dropped = Arc::new(AtomicU64::new(0));
+    let counted = Arc::clone(&dropped);
+    let (tx, rx) = sync_channel(FRAME_QUEUE);
+    let config = CaptureConfig {
+        rate_hz,
+        ..CaptureConfig::default()
+    };
+    let thread = capture::spawn(cam, config, move |f| {
+        let frame = CameraFrame {
+            stamp_ns: f.stamp_ns,
+            seq: f.seq,
+            width: f.width,
+            height: f.height,
+            jpeg: f.jpeg,
+        };
+        if tx.try_send(frame).is_err() {
+            counted.fetch_add(1, Ordering::Relaxed);
+        }
+    })
+    .context("cannot start the camera thread")?;
+    Ok((thread, dropped, rx))
+}
+
 fn write_summary(
     args: &Args,
     controller: &Controller,
     summary: &LiveSummary,
     timing: &LoopTiming,
     log: &WriterReport,
+    camera: Option<&(CaptureStats, u64)>,
 ) -> Result<()> {
     let (skipped_m, skipped) = controller.follower().skipped();
-    let json = serde_json::json!({
+    let mut json = serde_json::json!({
         "finished": summary.finished,
         "interrupted": summary.interrupted,
         "duration_s": summary.duration_s,
@@ -167,6 +247,12 @@ fn write_summary(
         "log_records_dropped": log.records_dropped,
         "log_end": log.end.as_ref().map(|r| r.describe()),
     });
+    if let Some((stats, dropped)) = camera {
+        json["camera_frames"] = stats.frames.into();
+        json["camera_frames_dropped"] = (*dropped).into();
+        json["camera_errors"] = stats.errors.into();
+        json["camera_disconnects"] = stats.disconnects.into();
+    }
     let p = args.out.join("summary.json");
     std::fs::write(&p, serde_json::to_string_pretty(&json)? + "\n")
         .with_context(|| format!("cannot write {}", p.display()))

@@ -11,6 +11,7 @@ use crate::control::step::{
 };
 use crate::laser::LaserScan;
 use shared::geometry::Pose2;
+use std::sync::mpsc::Receiver;
 use shared::runlog::{
     CameraFrame, Cycle, EncoderReading, EndReason, Event, EventKind, Mode, Odometry, PoseEstimate,
     Ranges, Record, Scan, StopCause, WheelCommand,
@@ -123,11 +124,23 @@ pub fn output_records(cycle: &Cycle, out: &CycleOutput, odometry: Pose2) -> Vec<
 pub struct RunLogSink {
     writer: RunLogWriter,
     scans: u64,
+    /// Frames from the camera thread, handed to the writer every cycle.
+    frames: Option<Receiver<CameraFrame>>,
 }
 
 impl RunLogSink {
     pub fn new(writer: RunLogWriter) -> Self {
-        Self { writer, scans: 0 }
+        Self {
+            writer,
+            scans: 0,
+            frames: None,
+        }
+    }
+
+    /// Takes the camera's frames from `frames` each cycle (the writer has one owner, the loop).
+    pub fn with_frames(mut self, frames: Receiver<CameraFrame>) -> Self {
+        self.frames = Some(frames);
+        self
     }
 
     /// A camera frame, dropped (and counted) when storage is behind.
@@ -146,6 +159,11 @@ impl RunLogSink {
 
 impl CycleSink for RunLogSink {
     fn cycle(&mut self, c: &CycleRecord) {
+        if let Some(frames) = &self.frames {
+            while let Ok(f) = frames.try_recv() {
+                self.writer.frame(f);
+            }
+        }
         let seq = c.input.scan.map(|s| {
             self.scans += 1;
             self.writer.record(Record::Scan(scan_record(s, self.scans)));
