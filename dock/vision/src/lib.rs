@@ -1,1 +1,5 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
+
+pub mod dsift;
+
+pub use dsift::{dense_sift, Descriptors, DsiftError, DsiftParams, ImageView, Keypoint};
