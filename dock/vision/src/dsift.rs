@@ -292,8 +292,7 @@ pub fn dense_sift(img: ImageView<'_>, p: &DsiftParams) -> Result<Descriptors, Ds
         .for_each(|(s, (out, kps))| {
             let j0 = s * strip_rows;
             let j1 = (j0 + strip_rows).min(rows);
-            geom.strip(img, j0, j1, out);
-            geom.finish(j0, out, kps);
+            geom.process(img, j0, j1, out, kps);
         });
     Ok(Descriptors {
         dim: DESCRIPTOR_DIM,
@@ -336,7 +335,54 @@ struct Geometry {
 type Px = [f32; NORI];
 
 impl Geometry {
+    /// Normalised descriptors and keypoints of grid rows `j0..j1`, with 8-wide AVX2 when the
+    /// CPU has it (the `[f32; 8]` pixels map onto one register; the baseline x86-64 target only
+    /// has 4-wide SSE2).
+    fn process(
+        &self,
+        img: ImageView<'_>,
+        j0: usize,
+        j1: usize,
+        out: &mut [f32],
+        kps: &mut [Keypoint],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: AVX2 support was checked just above.
+            unsafe { self.process_avx2(img, j0, j1, out, kps) };
+            return;
+        }
+        self.process_portable(img, j0, j1, out, kps);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn process_avx2(
+        &self,
+        img: ImageView<'_>,
+        j0: usize,
+        j1: usize,
+        out: &mut [f32],
+        kps: &mut [Keypoint],
+    ) {
+        self.process_portable(img, j0, j1, out, kps);
+    }
+
+    #[inline(always)]
+    fn process_portable(
+        &self,
+        img: ImageView<'_>,
+        j0: usize,
+        j1: usize,
+        out: &mut [f32],
+        kps: &mut [Keypoint],
+    ) {
+        self.strip(img, j0, j1, out);
+        self.finish(j0, out, kps);
+    }
+
     /// Raw (unnormalised) histograms of grid rows `j0..j1` into `out`.
+    #[inline(always)]
     fn strip(&self, img: ImageView<'_>, j0: usize, j1: usize, out: &mut [f32]) {
         let b = self.bin;
         // Columns read: from the first tent's left end to the last one's right end.
@@ -348,6 +394,7 @@ impl Geometry {
         let yb = self.y_start + (j1 - 1) * self.step + (NBINS - 1) * b;
         let (r0, r1) = (ya - (b - 1), yb + (b - 1));
 
+        let mut grad = Gradients::new(wc);
         let mut planes = vec![[0.0f32; NORI]; wc];
         let mut boxed = vec![[0.0f32; NORI]; wc - b + 1];
         let mut hrow = vec![[0.0f32; NORI]; wt];
@@ -357,7 +404,8 @@ impl Geometry {
         let mut acc2 = vec![[0.0f32; NORI]; wt];
 
         for (n, r) in (r0..=r1).enumerate() {
-            orientation_planes(img, r, xa, &mut planes);
+            grad.row(img, r, xa);
+            grad.planes(&mut planes);
             box_filter(&planes, b, &mut boxed);
             box_filter(&boxed, b, &mut hrow);
             // First vertical box: acc1 = sum of the last `b` horizontally smoothed rows.
@@ -379,6 +427,7 @@ impl Geometry {
     }
 
     /// Copies the tent-smoothed row `q` into every descriptor bin centred on it.
+    #[inline(always)]
     fn scatter(&self, q: usize, j0: usize, j1: usize, row: &[Px], out: &mut [f32]) {
         let b = self.bin;
         for by in 0..NBINS {
@@ -408,6 +457,7 @@ impl Geometry {
     }
 
     /// Keypoints and SIFT normalisation of a strip's descriptors.
+    #[inline(always)]
     fn finish(&self, j0: usize, out: &mut [f32], kps: &mut [Keypoint]) {
         let half = (NBINS as f32 - 1.0) / 2.0 * self.bin as f32;
         for (idx, (desc, kp)) in out
@@ -427,27 +477,42 @@ impl Geometry {
 
 /// SIFT normalisation in place: L2, clamp at 0.2, L2 again; a descriptor whose norm is below
 /// `threshold` (or zero) is zeroed. Returns the norm before normalisation.
+#[inline(always)]
 fn normalize(desc: &mut [f32], threshold: f32) -> f32 {
-    let norm = desc.iter().map(|v| v * v).sum::<f32>().sqrt();
+    let norm = sum_squares(desc).sqrt();
     if norm < threshold || norm == 0.0 {
         desc.fill(0.0);
         return norm;
     }
     let inv = 1.0 / norm;
-    let mut sq = 0.0f32;
     for v in desc.iter_mut() {
         // Running sums can leave rounding residue just below zero where the gradient vanishes.
         *v = (*v * inv).clamp(0.0, CLAMP);
-        sq += *v * *v;
     }
-    let inv = 1.0 / sq.sqrt();
+    let inv = 1.0 / sum_squares(desc).sqrt();
     for v in desc.iter_mut() {
         *v *= inv;
     }
     norm
 }
 
+/// Sum of squares in 8 independent lanes: a single running f32 sum is one long dependency
+/// chain the compiler may not reorder.
+#[inline(always)]
+fn sum_squares(v: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; NORI];
+    let mut chunks = v.chunks_exact(NORI);
+    for c in &mut chunks {
+        for k in 0..NORI {
+            lanes[k] += c[k] * c[k];
+        }
+    }
+    let tail: f32 = chunks.remainder().iter().map(|x| x * x).sum();
+    lanes.iter().sum::<f32>() + tail
+}
+
 /// `acc += new − slot` element-wise (slot holds the row leaving the running window).
+#[inline(always)]
 fn running_update(acc: &mut [Px], new: &[Px], slot: &[Px]) {
     for ((a, n), o) in acc
         .as_flattened_mut()
@@ -460,6 +525,7 @@ fn running_update(acc: &mut [Px], new: &[Px], slot: &[Px]) {
 }
 
 /// `acc += new − slot; slot = new`, for a `new` row that must stay in place.
+#[inline(always)]
 fn running_update_copy(acc: &mut [Px], new: &[Px], slot: &mut [Px]) {
     for ((a, n), o) in acc
         .as_flattened_mut()
@@ -473,79 +539,150 @@ fn running_update_copy(acc: &mut [Px], new: &[Px], slot: &mut [Px]) {
 }
 
 /// Forward box sums of width `b` over 8-orientation pixels: `out[u] = Σ_{i<b} input[u+i]`.
+#[inline(always)]
 fn box_filter(input: &[Px], b: usize, out: &mut [Px]) {
-    let mut acc = [0.0f32; NORI];
-    for px in &input[..b] {
-        add8(&mut acc, px);
+    // Two halves run side by side: each running sum is a chain of dependent additions, and two
+    // independent chains keep the adder busy.
+    let n = out.len();
+    let half = n / 2;
+    let (first, second) = out.split_at_mut(half);
+    let mut acc_a = window_sum(&input[..b]);
+    let mut acc_b = window_sum(&input[half..half + b]);
+    second[0] = acc_b;
+    if let Some(o) = first.first_mut() {
+        *o = acc_a;
     }
-    out[0] = acc;
-    for u in 1..out.len() {
-        let (add, sub) = (&input[u + b - 1], &input[u - 1]);
+    for u in 1..half {
+        let v = half + u;
         for k in 0..NORI {
-            acc[k] += add[k] - sub[k];
+            acc_a[k] += input[u + b - 1][k] - input[u - 1][k];
+            acc_b[k] += input[v + b - 1][k] - input[v - 1][k];
         }
-        out[u] = acc;
+        first[u] = acc_a;
+        second[u] = acc_b;
+    }
+    // An odd length leaves the second half one longer.
+    if n - half > half && n > 1 {
+        let v = n - 1;
+        for k in 0..NORI {
+            acc_b[k] += input[v + b - 1][k] - input[v - 1][k];
+        }
+        second[n - 1 - half] = acc_b;
     }
 }
 
-fn add8(acc: &mut Px, px: &Px) {
-    for k in 0..NORI {
-        acc[k] += px[k];
+#[inline(always)]
+fn window_sum(pixels: &[Px]) -> Px {
+    let mut acc = [0.0f32; NORI];
+    for px in pixels {
+        for k in 0..NORI {
+            acc[k] += px[k];
+        }
     }
+    acc
 }
 
-/// Gradient magnitude of row `r`, columns `xa..xa+planes.len()`, split between the two nearest
-/// orientation planes.
-fn orientation_planes(img: ImageView<'_>, r: usize, xa: usize, planes: &mut [Px]) {
-    let w = img.width;
-    let mid = img.row(r);
-    let (up, down, sy) = match (r.checked_sub(1), r + 1 < img.height) {
-        (Some(u), true) => (img.row(u), img.row(r + 1), 0.5),
-        (Some(u), false) => (img.row(u), mid, 1.0),
-        (None, true) => (mid, img.row(r + 1), 1.0),
-        (None, false) => (mid, mid, 0.0),
-    };
-    for (c, px) in planes.iter_mut().enumerate() {
-        let x = xa + c;
-        let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
-        let sx = match xr - xl {
-            2 => 0.5,
-            1 => 1.0,
-            _ => 0.0,
+/// Gradient magnitude and orientation of one image row, kept in flat per-column arrays so the
+/// per-pixel arithmetic vectorises across columns.
+struct Gradients {
+    gx: Vec<f32>,
+    gy: Vec<f32>,
+}
+
+impl Gradients {
+    fn new(width: usize) -> Self {
+        Self {
+            gx: vec![0.0; width],
+            gy: vec![0.0; width],
+        }
+    }
+
+    /// Central differences of row `r` at columns `xa..xa+width` (one-sided at the border).
+    #[inline(always)]
+    fn row(&mut self, img: ImageView<'_>, r: usize, xa: usize) {
+        let w = img.width;
+        let n = self.gx.len();
+        let mid = img.row(r);
+        let (up, down, sy) = match (r.checked_sub(1), r + 1 < img.height) {
+            (Some(u), true) => (img.row(u), img.row(r + 1), 0.5),
+            (Some(u), false) => (img.row(u), mid, 1.0),
+            (None, true) => (mid, img.row(r + 1), 1.0),
+            (None, false) => (mid, mid, 0.0),
         };
-        let gx = (mid[xr] - mid[xl]) * sx;
-        let gy = (down[x] - up[x]) * sy;
-        let mag = (gx * gx + gy * gy).sqrt();
-        let t = orientation_bin(gx, gy);
-        let k0 = t as usize;
-        let f = t - k0 as f32;
-        *px = [0.0; NORI];
-        px[k0 & (NORI - 1)] = (1.0 - f) * mag;
-        px[(k0 + 1) & (NORI - 1)] += f * mag;
+        for ((g, d), u) in self
+            .gy
+            .iter_mut()
+            .zip(&down[xa..xa + n])
+            .zip(&up[xa..xa + n])
+        {
+            *g = (d - u) * sy;
+        }
+        // Interior columns first (one vectorisable loop), then the image's border columns.
+        let lo = xa.max(1);
+        let hi = (xa + n).min(w.saturating_sub(1));
+        if lo < hi {
+            let out = &mut self.gx[lo - xa..hi - xa];
+            for ((g, r), l) in out
+                .iter_mut()
+                .zip(&mid[lo + 1..hi + 1])
+                .zip(&mid[lo - 1..hi - 1])
+            {
+                *g = (r - l) * 0.5;
+            }
+        }
+        for x in (xa..lo).chain(hi.max(xa)..xa + n) {
+            let (xl, xr) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            let span = (xr - xl) as f32;
+            self.gx[x - xa] = if span > 0.0 {
+                (mid[xr] - mid[xl]) / span
+            } else {
+                0.0
+            };
+        }
+    }
+
+    /// Gradient magnitude split between the two nearest of the 8 orientation planes. `gx`
+    /// becomes the magnitude and `gy` the orientation on the way.
+    #[inline(always)]
+    fn planes(&mut self, planes: &mut [Px]) {
+        for (gx, gy) in self.gx.iter_mut().zip(self.gy.iter_mut()) {
+            let (x, y) = (*gx, *gy);
+            *gx = (x * x + y * y).sqrt();
+            *gy = orientation_bin(x, y);
+        }
+        const K: [f32; NORI] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+        for ((px, &mag), &t) in planes.iter_mut().zip(&self.gx).zip(&self.gy) {
+            for k in 0..NORI {
+                // Circular distance between the angle and bin k, in bins; weight 1 − distance.
+                let d = (t - K[k]).abs();
+                let d = d.min(NORI as f32 - d);
+                px[k] = (1.0 - d).max(0.0) * mag;
+            }
+        }
     }
 }
 
 /// Gradient angle in units of 45° in `[0, 8]` (8 only for angles rounding to a full turn).
+/// Written with selects, not branches: the signs of a textured image's gradients are random.
+#[inline(always)]
 fn orientation_bin(gx: f32, gy: f32) -> f32 {
     let (ax, ay) = (gx.abs(), gy.abs());
-    let (lo, hi) = if ay > ax { (ax, ay) } else { (ay, ax) };
-    let z = if hi > 0.0 { lo / hi } else { 0.0 };
-    // Octant angle in units of 45°.
-    let mut t = atan_unit(z) * (4.0 / std::f32::consts::PI);
-    if ay > ax {
-        t = 2.0 - t;
-    }
-    if gx < 0.0 {
-        t = 4.0 - t;
-    }
+    let (lo, hi) = (ax.min(ay), ax.max(ay));
+    // lo is 0 whenever hi is, so z stays 0 for a zero gradient.
+    let z = lo / hi.max(f32::MIN_POSITIVE);
+    let t = atan_unit(z) * (4.0 / std::f32::consts::PI);
+    let t = if ay > ax { 2.0 - t } else { t };
+    let t = if gx < 0.0 { 4.0 - t } else { t };
     if gy < 0.0 {
-        t = 8.0 - t;
+        8.0 - t
+    } else {
+        t
     }
-    t
 }
 
 /// atan(z) for z in [0, 1]: Abramowitz & Stegun, Handbook of Mathematical Functions, 4.4.47
 /// (|error| ≤ 1e-5 rad), far cheaper than `f32::atan2` per pixel.
+#[inline(always)]
 fn atan_unit(z: f32) -> f32 {
     let z2 = z * z;
     z * (0.999_866 + z2 * (-0.330_299_5 + z2 * (0.180_141 + z2 * (-0.085_133 + z2 * 0.020_835_1))))
@@ -737,6 +874,44 @@ mod tests {
         let b = four.install(|| dense_sift(view, &p).unwrap());
         assert_eq!(a.keypoints.len(), b.keypoints.len());
         assert!(max_diff(&a.data, &b.data) < 1e-5);
+    }
+
+    #[test]
+    fn portable_path_matches_the_dispatched_one() {
+        let (w, h) = (77, 64);
+        let img = textured(w, h, 21);
+        let view = ImageView::new(w, h, &img).unwrap();
+        let p = params(4, 5, 2.0);
+        let d = dense_sift(view, &p).unwrap();
+        let (x_start, cols) = grid_axis(w, 4, 5);
+        let (y_start, rows) = grid_axis(h, 4, 5);
+        let geom = Geometry {
+            bin: 4,
+            step: 5,
+            x_start,
+            y_start,
+            cols,
+            weights: bin_weights(2.0, 4),
+            threshold: 0.0,
+        };
+        let mut out = vec![0.0f32; rows * cols * DESCRIPTOR_DIM];
+        let mut kps = d.keypoints.clone();
+        geom.process_portable(view, 0, rows, &mut out, &mut kps);
+        assert!(max_diff(&out, &d.data) < 1e-5);
+        assert_eq!(kps.len(), d.len());
+    }
+
+    #[test]
+    fn box_filter_matches_direct_sums() {
+        for (len, b) in [(1usize, 1usize), (5, 5), (9, 4), (10, 3), (40, 8)] {
+            let input: Vec<Px> = (0..len).map(|i| [i as f32 * 0.5 + 1.0; NORI]).collect();
+            let mut out = vec![[0.0f32; NORI]; len - b + 1];
+            box_filter(&input, b, &mut out);
+            for (u, o) in out.iter().enumerate() {
+                let direct: f32 = input[u..u + b].iter().map(|p| p[0]).sum();
+                assert!((o[3] - direct).abs() < 1e-4, "len {len} b {b} u {u}");
+            }
+        }
     }
 
     #[test]
