@@ -1,13 +1,13 @@
 //! Dense SIFT throughput (descriptors/s) side by side with VLFeat's `vl_dsift` in fast mode and
 //! OpenCV's SIFT `compute()` at the same grid keypoints, on one deterministic textured image per
-//! size, step 5, bin sizes 4 and 8, 1 and 2 threads. Peers that are not installed are skipped;
+//! size, step 5, bin sizes 4 and 8, 1 and 2 threads (VLFeat is single-threaded). Peers that are not installed are skipped;
 //! `benches/peers/setup.sh` installs them. `DSIFT_REPS` sets the repetitions (median is kept).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-use vision::dsift::{dense_sift, DsiftParams, ImageView};
+use vision::dsift::{dense_sift, dense_sift_into, DsiftParams, ImageView};
 
 const SIZES: [(usize, usize); 2] = [(1280, 1024), (640, 480)];
 const BINS: [usize; 2] = [4, 8];
@@ -59,15 +59,15 @@ fn ours(
         ..DsiftParams::default()
     };
     pool.install(|| {
+        // Like the VLFeat harness's filter, the output is allocated once, outside the timing.
+        let mut d = dense_sift(img, &p).map_err(|e| e.to_string())?;
         let mut times = Vec::new();
-        let mut n = 0;
         for _ in 0..reps {
             let t = Instant::now();
-            let d = dense_sift(img, &p).map_err(|e| e.to_string())?;
+            dense_sift_into(img, &p, &mut d).map_err(|e| e.to_string())?;
             times.push(t.elapsed().as_secs_f64());
-            n = d.len();
         }
-        Ok((n, median(times)))
+        Ok((d.len(), median(times)))
     })
 }
 

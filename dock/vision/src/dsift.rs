@@ -246,12 +246,39 @@ fn grid_axis(len: usize, bin: usize, step: usize) -> (usize, usize) {
 /// Dense SIFT descriptors of `img` on a grid every `p.step` pixels. An image too small for one
 /// descriptor (fewer than `5·bin_size − 1` pixels on a side) gives an empty result.
 pub fn dense_sift(img: ImageView<'_>, p: &DsiftParams) -> Result<Descriptors, DsiftError> {
+    let mut out = Descriptors::empty();
+    dense_sift_into(img, p, &mut out)?;
+    Ok(out)
+}
+
+/// [`dense_sift`] into `out`, reusing its allocations: frame after frame of one size, no
+/// memory is allocated or cleared for the descriptors.
+pub fn dense_sift_into(
+    img: ImageView<'_>,
+    p: &DsiftParams,
+    out: &mut Descriptors,
+) -> Result<(), DsiftError> {
     p.validate()?;
     let b = p.bin_size;
     let (x_start, cols) = grid_axis(img.width, b, p.step);
     let (y_start, rows) = grid_axis(img.height, b, p.step);
+    out.dim = DESCRIPTOR_DIM;
+    out.cols = cols;
+    out.rows = rows;
+    // Every element is overwritten below, so resizing only fills when the grid grows.
+    out.data.resize(rows * cols * DESCRIPTOR_DIM, 0.0);
+    out.keypoints.resize(
+        rows * cols,
+        Keypoint {
+            x: 0.0,
+            y: 0.0,
+            scale: 0.0,
+            norm: 0.0,
+            low_contrast: false,
+        },
+    );
     if cols == 0 || rows == 0 {
-        return Ok(Descriptors::empty());
+        return Ok(());
     }
     let smoothed;
     let img = if p.smooth_sigma > 0.0 {
@@ -269,38 +296,21 @@ pub fn dense_sift(img: ImageView<'_>, p: &DsiftParams) -> Result<Descriptors, Ds
         weights: bin_weights(p.window_size, b),
         threshold: p.contrast_threshold,
     };
-
-    let mut data = vec![0.0f32; rows * cols * DESCRIPTOR_DIM];
-    let mut keypoints = vec![
-        Keypoint {
-            x: 0.0,
-            y: 0.0,
-            scale: b as f32,
-            norm: 0.0,
-            low_contrast: false,
-        };
-        rows * cols
-    ];
     let threads = rayon::current_num_threads();
-    // One strip per thread loses nothing to load imbalance only on an idle machine; three per
-    // thread keep all cores busy while the strips' overlap (5·bin rows each) stays small.
+    // A single thread gets one strip: each strip recomputes 5·bin − 2 rows of overlap. With
+    // more threads, three strips each let busy cores (the machine is shared) even out.
     let strips = if threads <= 1 { 1 } else { threads * 3 };
     let strip_rows = rows.div_ceil(strips).max(1);
-    data.par_chunks_mut(strip_rows * cols * DESCRIPTOR_DIM)
-        .zip(keypoints.par_chunks_mut(strip_rows * cols))
+    out.data
+        .par_chunks_mut(strip_rows * cols * DESCRIPTOR_DIM)
+        .zip(out.keypoints.par_chunks_mut(strip_rows * cols))
         .enumerate()
-        .for_each(|(s, (out, kps))| {
+        .for_each(|(s, (desc, kps))| {
             let j0 = s * strip_rows;
             let j1 = (j0 + strip_rows).min(rows);
-            geom.process(img, j0, j1, out, kps);
+            geom.process(img, j0, j1, desc, kps);
         });
-    Ok(Descriptors {
-        dim: DESCRIPTOR_DIM,
-        data,
-        keypoints,
-        cols,
-        rows,
-    })
+    Ok(())
 }
 
 /// Per-bin factor: the Gaussian window around the descriptor centre times the tents'
@@ -467,6 +477,7 @@ impl Geometry {
         {
             let j = j0 + idx / self.cols;
             let i = idx % self.cols;
+            kp.scale = self.bin as f32;
             kp.x = (self.x_start + i * self.step) as f32 + half;
             kp.y = (self.y_start + j * self.step) as f32 + half;
             kp.norm = normalize(desc, self.threshold);
@@ -912,6 +923,19 @@ mod tests {
                 assert!((o[3] - direct).abs() < 1e-4, "len {len} b {b} u {u}");
             }
         }
+    }
+
+    #[test]
+    fn reused_output_equals_a_fresh_one() {
+        let big = textured(90, 70, 4);
+        let small = textured(41, 39, 8);
+        let p = DsiftParams::default();
+        let mut out = dense_sift(ImageView::new(90, 70, &big).unwrap(), &p).unwrap();
+        let fresh = dense_sift(ImageView::new(41, 39, &small).unwrap(), &p).unwrap();
+        dense_sift_into(ImageView::new(41, 39, &small).unwrap(), &p, &mut out).unwrap();
+        assert_eq!(out, fresh);
+        dense_sift_into(ImageView::new(5, 5, &small[..25]).unwrap(), &p, &mut out).unwrap();
+        assert!(out.is_empty() && out.data.is_empty());
     }
 
     #[test]

@@ -2,4 +2,6 @@
 
 pub mod dsift;
 
-pub use dsift::{dense_sift, Descriptors, DsiftError, DsiftParams, ImageView, Keypoint};
+pub use dsift::{
+    dense_sift, dense_sift_into, Descriptors, DsiftError, DsiftParams, ImageView, Keypoint,
+};
