@@ -128,6 +128,69 @@ fn opencv_python(manifest: &Path) -> Result<PathBuf, String> {
     }
 }
 
+/// Runs VLFeat on exactly our grid (its bounding box of bin centres set to ours) and compares
+/// descriptors at equal centres: (matched, mean cosine, lowest cosine).
+fn vlfeat_agreement(
+    exe: &Path,
+    pgm: &Path,
+    img: ImageView<'_>,
+    bin: usize,
+    out_dir: &Path,
+) -> Result<(usize, f64, f64), String> {
+    let p = DsiftParams {
+        bin_size: bin,
+        step: STEP,
+        contrast_threshold: 0.0,
+        ..DsiftParams::default()
+    };
+    let d = dense_sift(img, &p).map_err(|e| e.to_string())?;
+    let (first, last) = match (d.keypoints.first(), d.keypoints.last()) {
+        (Some(f), Some(l)) => (f, l),
+        _ => return Err("no descriptors".into()),
+    };
+    let half = 1.5 * bin as f32;
+    let bounds = [first.x - half, first.y - half, last.x + half, last.y + half];
+    let dump = out_dir.join(format!("vlfeat_{bin}.f32"));
+    let mut cmd = Command::new(exe);
+    cmd.arg(pgm)
+        .args([bin.to_string(), STEP.to_string(), "1".into()]);
+    cmd.args(bounds.iter().map(|b| format!("{}", *b as i64)))
+        .arg(&dump);
+    run_peer(&mut cmd)?;
+    let bytes = std::fs::read(&dump).map_err(|e| e.to_string())?;
+    let floats: Vec<f32> = bytes
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    let ours: std::collections::HashMap<(i64, i64), usize> = d
+        .keypoints
+        .iter()
+        .enumerate()
+        .map(|(i, k)| (((2.0 * k.x) as i64, (2.0 * k.y) as i64), i))
+        .collect();
+    let (mut matched, mut sum, mut lowest) = (0usize, 0.0f64, 1.0f64);
+    for rec in floats.chunks_exact(2 + d.dim) {
+        let key = ((2.0 * rec[0]) as i64, (2.0 * rec[1]) as i64);
+        let (Some(&i), theirs) = (ours.get(&key), &rec[2..]) else {
+            continue;
+        };
+        let Some(mine) = d.get(i) else { continue };
+        let dot: f64 = mine.iter().zip(theirs).map(|(a, b)| f64::from(a * b)).sum();
+        let na: f64 = mine.iter().map(|a| f64::from(a * a)).sum::<f64>().sqrt();
+        let nb: f64 = theirs.iter().map(|b| f64::from(b * b)).sum::<f64>().sqrt();
+        if na > 0.0 && nb > 0.0 {
+            let cos = dot / (na * nb);
+            matched += 1;
+            sum += cos;
+            lowest = lowest.min(cos);
+        }
+    }
+    if matched == 0 {
+        return Err("no keypoints at equal centres".into());
+    }
+    Ok((matched, sum / matched as f64, lowest))
+}
+
 fn rate((n, secs): (usize, f64)) -> f64 {
     n as f64 / secs
 }
@@ -165,6 +228,14 @@ fn main() -> Result<(), String> {
         let pixels: Vec<f32> = bytes.iter().map(|&v| f32::from(v) / 255.0).collect();
         let img = ImageView::new(w, h, &pixels).map_err(|e| e.to_string())?;
         for bin in BINS {
+            if let Ok(exe) = &vlfeat {
+                match vlfeat_agreement(exe, &pgm, img, bin, &out_dir) {
+                    Ok((n, mean, low)) => println!(
+                        "{w}x{h} bin {bin}: cosine to VLFeat at the same {n} centres: mean {mean:.5}, lowest {low:.5}"
+                    ),
+                    Err(e) => println!("{w}x{h} bin {bin}: no comparison with VLFeat: {e}"),
+                }
+            }
             // VLFeat has no threading: one figure, compared with ours at each thread count.
             let vl = vlfeat.as_ref().ok().map(|exe| {
                 run_peer(Command::new(exe).arg(&pgm).args([

@@ -1,6 +1,7 @@
 /* Times VLFeat's vl_dsift in fast (flat window) mode on a binary PGM image.
- * Usage: vlfeat_dsift IMAGE.pgm BIN_SIZE STEP REPS
- * Prints: "<descriptors> <median seconds per extraction>". */
+ * Usage: vlfeat_dsift IMAGE.pgm BIN_SIZE STEP REPS [MINX MINY MAXX MAXY OUT]
+ * Prints: "<descriptors> <median seconds per extraction>". With a bounding box of bin centres,
+ * also writes every keypoint to OUT as float32: x, y, then its 128 descriptor elements. */
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
@@ -36,8 +37,8 @@ static int cmp_double(const void *a, const void *b)
 
 int main(int argc, char **argv)
 {
-    if (argc != 5) {
-        fprintf(stderr, "usage: %s IMAGE.pgm BIN_SIZE STEP REPS\n", argv[0]);
+    if (argc != 5 && argc != 10) {
+        fprintf(stderr, "usage: %s IMAGE.pgm BIN_SIZE STEP REPS [MINX MINY MAXX MAXY OUT]\n", argv[0]);
         return 2;
     }
     int w, h;
@@ -53,6 +54,8 @@ int main(int argc, char **argv)
     }
     VlDsiftFilter *dsift = vl_dsift_new_basic(w, h, step, bin);
     vl_dsift_set_flat_window(dsift, 1);
+    if (argc == 10)
+        vl_dsift_set_bounds(dsift, atoi(argv[5]), atoi(argv[6]), atoi(argv[7]), atoi(argv[8]));
     double *times = malloc(sizeof(double) * reps);
     for (int r = 0; r < reps; r++) {
         struct timespec a, b;
@@ -62,7 +65,24 @@ int main(int argc, char **argv)
         times[r] = (b.tv_sec - a.tv_sec) + 1e-9 * (b.tv_nsec - a.tv_nsec);
     }
     qsort(times, reps, sizeof(double), cmp_double);
-    printf("%d %.9f\n", vl_dsift_get_keypoint_num(dsift), times[reps / 2]);
+    int n = vl_dsift_get_keypoint_num(dsift);
+    printf("%d %.9f\n", n, times[reps / 2]);
+    if (argc == 10) {
+        FILE *out = fopen(argv[9], "wb");
+        if (!out) {
+            fprintf(stderr, "cannot write %s\n", argv[9]);
+            return 1;
+        }
+        int dim = vl_dsift_get_descriptor_size(dsift);
+        VlDsiftKeypoint const *kps = vl_dsift_get_keypoints(dsift);
+        float const *desc = vl_dsift_get_descriptors(dsift);
+        for (int i = 0; i < n; i++) {
+            float xy[2] = {(float)kps[i].x, (float)kps[i].y};
+            fwrite(xy, sizeof(float), 2, out);
+            fwrite(desc + (size_t)i * dim, sizeof(float), dim, out);
+        }
+        fclose(out);
+    }
     free(times);
     vl_dsift_delete(dsift);
     free(im);
