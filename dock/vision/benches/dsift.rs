@@ -216,7 +216,17 @@ fn main() -> Result<(), String> {
             println!("skipping {name}: {why}");
         }
     }
-    println!("dense SIFT, step {STEP}, median of {reps} runs; descriptors/s (descriptor count)");
+    // Other jobs share the machine: the load says how far to trust the 2-thread rows.
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let load = load
+        .split_whitespace()
+        .take(3)
+        .collect::<Vec<_>>()
+        .join(" ");
+    println!(
+        "dense SIFT, step {STEP}, median of {reps} runs; descriptors/s (descriptor count); {} cores, load {load}",
+        std::thread::available_parallelism().map_or(0, |n| n.get())
+    );
     println!(
         "{:<10} {:>3} {:>3} | {:>18} | {:>18} {:>6} | {:>18} {:>6}",
         "image", "bin", "thr", "ours", "VLFeat fast (1 thr)", "ratio", "OpenCV SIFT", "ratio"

@@ -939,6 +939,33 @@ mod tests {
     }
 
     #[test]
+    fn running_sums_leave_no_residue_in_flat_regions() {
+        // Strong texture over the top half, flat below: the running sums subtract the texture
+        // back out, and what rounding leaves must stay far below any contrast threshold.
+        let (w, h) = (60, 600);
+        let mut img: Vec<f32> = textured(w, h, 17).iter().map(|v| (v - 0.5) * 8.0).collect();
+        img[w * h / 2..].fill(0.25);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let d = one.install(|| dense_sift(ImageView::new(w, h, &img).unwrap(), &params(8, 5, 2.0)));
+        let d = d.unwrap();
+        let support = 2.5 * 8.0;
+        let (mut flat, mut textured_norm) = (0, f32::INFINITY);
+        for k in &d.keypoints {
+            if k.y - support > (h / 2) as f32 {
+                flat += 1;
+                assert!(k.norm < 1e-5, "norm {} at y {}", k.norm, k.y);
+            } else if k.y + support < (h / 2) as f32 {
+                textured_norm = textured_norm.min(k.norm);
+            }
+        }
+        assert!(flat > 10);
+        assert!(textured_norm > 0.1);
+    }
+
+    #[test]
     fn grid_positions_and_counts() {
         // 30 wide, bin 4: first bin centres in [3, 14], step 5 → 3 columns, 1 pixel left over.
         // 23 high: centres in [3, 7] → 1 row, centred in the 4 spare pixels.
