@@ -296,11 +296,16 @@ pub fn dense_sift_into(
         weights: bin_weights(p.window_size, b),
         threshold: p.contrast_threshold,
     };
+    // Each strip recomputes the 5·bin − 2 image rows its tents share with its neighbours. One
+    // thread gets one strip; more threads get three strips each, so cores slowed by other work
+    // even out, but no strip is shorter than four overlaps.
     let threads = rayon::current_num_threads();
-    // A single thread gets one strip: each strip recomputes 5·bin − 2 rows of overlap. With
-    // more threads, three strips each let busy cores (the machine is shared) even out.
-    let strips = if threads <= 1 { 1 } else { threads * 3 };
-    let strip_rows = rows.div_ceil(strips).max(1);
+    let strip_rows = if threads <= 1 {
+        rows
+    } else {
+        let min_rows = (4 * (5 * b - 2)).div_ceil(p.step);
+        rows.div_ceil(threads * 3).max(min_rows)
+    };
     out.data
         .par_chunks_mut(strip_rows * cols * DESCRIPTOR_DIM)
         .zip(out.keypoints.par_chunks_mut(strip_rows * cols))
