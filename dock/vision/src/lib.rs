@@ -1,1 +1,7 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
+
+pub mod dsift;
+
+pub use dsift::{
+    dense_sift, dense_sift_into, Descriptors, DsiftError, DsiftParams, ImageView, Keypoint,
+};
