@@ -1,1 +1,3 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
+
+pub mod nbnn;
