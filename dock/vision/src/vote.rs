@@ -1,0 +1,408 @@
+//! Hough voting for product centres (paper IV-C-2, eqs. 2–3): each matched descriptor votes
+//! toward its template's centre in that product's heatmap. The Gaussian stamp of eq. 3 is
+//! applied as impulses plus one separable Gaussian blur per heatmap — the same sum by linearity,
+//! at a cost independent of the number of votes. Peaks above ε become candidates with soft
+//! labels (eq. 6).
+
+use rayon::prelude::*;
+
+/// One descriptor's vote for a product centre, in frame pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Vote {
+    pub class: u32,
+    pub x: f32,
+    pub y: f32,
+    pub weight: f32,
+    /// Frame scale ÷ template scale of the match: how much larger the product appears than its
+    /// template.
+    pub scale: f32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoteParams {
+    /// Heatmap cell size, frame pixels (the descriptor grid step is a good choice).
+    pub cell: f32,
+    /// σ of the Gaussian stamp, frame pixels (σx = σy).
+    pub sigma: f32,
+    /// Peaks at or below this heatmap value are ignored (ε).
+    pub epsilon: f32,
+    /// Soft labels kept per candidate.
+    pub top_labels: usize,
+    /// Local maxima kept per class before suppression across classes.
+    pub peaks_per_class: usize,
+    /// Suppression radius as a fraction of the product's apparent size (the smaller side).
+    pub nms_fraction: f32,
+}
+
+impl Default for VoteParams {
+    fn default() -> Self {
+        Self {
+            cell: 5.0,
+            sigma: 10.0,
+            epsilon: 0.0,
+            top_labels: 5,
+            peaks_per_class: 16,
+            nms_fraction: 0.5,
+        }
+    }
+}
+
+/// A detected product: where, how big, and what it probably is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Candidate {
+    /// Centre, frame pixels.
+    pub x: f32,
+    pub y: f32,
+    /// Apparent size, frame pixels (template size × mean vote scale).
+    pub width: f32,
+    pub height: f32,
+    /// Heatmap value of the winning class's peak (p(S) = max H_S before normalisation).
+    pub score: f32,
+    /// (class, probability), most likely first, probabilities summing to 1 (eq. 6).
+    pub labels: Vec<(u32, f32)>,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum VoteError {
+    #[error("heatmap cell {0} px must be positive and finite")]
+    Cell(f32),
+    #[error("Gaussian sigma {0} px must be positive and finite")]
+    Sigma(f32),
+    #[error("the frame is empty ({0} x {1} px)")]
+    EmptyFrame(u32, u32),
+}
+
+/// A per-class grid of vote mass.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heatmap {
+    pub width: usize,
+    pub height: usize,
+    pub cells: Vec<f32>,
+}
+
+impl Heatmap {
+    pub fn new(width: usize, height: usize) -> Self {
+        Self {
+            width,
+            height,
+            cells: vec![0.0; width * height],
+        }
+    }
+
+    fn at(&self, x: usize, y: usize) -> f32 {
+        self.cells[y * self.width + x]
+    }
+
+    /// Adds `w` at the cell holding (cx, cy) (cell units); off-grid impulses are dropped, as a
+    /// product centre outside the frame cannot be localised in it.
+    pub fn impulse(&mut self, cx: f32, cy: f32, w: f32) {
+        let (x, y) = (cx.floor(), cy.floor());
+        if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
+            self.cells[y as usize * self.width + x as usize] += w;
+        }
+    }
+
+    /// In-place separable blur with a truncated, unnormalised Gaussian (peak 1, like eq. 3),
+    /// zero outside the grid.
+    pub fn blur(&mut self, sigma_cells: f32) {
+        let kernel = gaussian_kernel(sigma_cells);
+        let r = kernel.len() / 2;
+        let (w, h) = (self.width, self.height);
+        let mut tmp = vec![0.0f32; w * h];
+        for y in 0..h {
+            let row = &self.cells[y * w..(y + 1) * w];
+            let out = &mut tmp[y * w..(y + 1) * w];
+            for (x, o) in out.iter_mut().enumerate() {
+                let lo = x.saturating_sub(r);
+                let hi = (x + r + 1).min(w);
+                *o = (lo..hi).map(|i| row[i] * kernel[i + r - x]).sum();
+            }
+        }
+        for x in 0..w {
+            for y in 0..h {
+                let lo = y.saturating_sub(r);
+                let hi = (y + r + 1).min(h);
+                self.cells[y * w + x] = (lo..hi).map(|i| tmp[i * w + x] * kernel[i + r - y]).sum();
+            }
+        }
+    }
+
+    /// Strict local maxima (3 × 3, ties broken toward the first in raster order) above `eps`,
+    /// highest first, at most `n`.
+    pub fn peaks(&self, eps: f32, n: usize) -> Vec<(usize, usize, f32)> {
+        let (w, h) = (self.width, self.height);
+        let mut out = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let v = self.at(x, y);
+                if v <= eps {
+                    continue;
+                }
+                let mut is_max = true;
+                'n: for ny in y.saturating_sub(1)..(y + 2).min(h) {
+                    for nx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let u = self.at(nx, ny);
+                        let earlier = (ny, nx) < (y, x);
+                        if u > v || (earlier && u == v) {
+                            is_max = false;
+                            break 'n;
+                        }
+                    }
+                }
+                if is_max {
+                    out.push((x, y, v));
+                }
+            }
+        }
+        out.sort_by(|a, b| b.2.total_cmp(&a.2));
+        out.truncate(n);
+        out
+    }
+}
+
+/// Samples of exp(−i²/2σ²) for |i| ≤ ⌈3σ⌉.
+pub fn gaussian_kernel(sigma: f32) -> Vec<f32> {
+    let r = (3.0 * sigma).ceil().max(1.0) as i32;
+    (-r..=r)
+        .map(|i| (-(i * i) as f32 / (2.0 * sigma * sigma)).exp())
+        .collect()
+}
+
+struct Peak {
+    class: u32,
+    x: f32,
+    y: f32,
+    value: f32,
+    scale: f32,
+}
+
+/// Builds every voted class's heatmap, finds its peaks and turns them into candidates:
+/// strongest first, each suppressing weaker peaks within `nms_fraction` of its apparent size;
+/// a candidate's soft labels are the strongest peak of each class within that radius.
+/// `template_size(class)` is the class's template size in pixels (width, height).
+pub fn candidates<F>(
+    votes: &[Vote],
+    frame: (u32, u32),
+    params: &VoteParams,
+    template_size: F,
+) -> Result<Vec<Candidate>, VoteError>
+where
+    F: Fn(u32) -> (f32, f32) + Sync,
+{
+    if !(params.cell.is_finite() && params.cell > 0.0) {
+        return Err(VoteError::Cell(params.cell));
+    }
+    if !(params.sigma.is_finite() && params.sigma > 0.0) {
+        return Err(VoteError::Sigma(params.sigma));
+    }
+    if frame.0 == 0 || frame.1 == 0 {
+        return Err(VoteError::EmptyFrame(frame.0, frame.1));
+    }
+    let gw = (frame.0 as f32 / params.cell).ceil() as usize;
+    let gh = (frame.1 as f32 / params.cell).ceil() as usize;
+    let mut sorted: Vec<Vote> = votes
+        .iter()
+        .copied()
+        .filter(|v| v.weight > 0.0 && v.weight.is_finite())
+        .collect();
+    sorted.sort_by_key(|v| v.class);
+    let groups: Vec<&[Vote]> = sorted.chunk_by(|a, b| a.class == b.class).collect();
+    let sigma_cells = params.sigma / params.cell;
+    let mut peaks: Vec<Peak> = groups
+        .par_iter()
+        .flat_map_iter(|group| {
+            let mut map = Heatmap::new(gw, gh);
+            for v in group.iter() {
+                map.impulse(v.x / params.cell, v.y / params.cell, v.weight);
+            }
+            map.blur(sigma_cells);
+            let class = group[0].class;
+            let found = map.peaks(params.epsilon, params.peaks_per_class.max(1));
+            found
+                .into_iter()
+                .map(|(cx, cy, value)| {
+                    let x = (cx as f32 + 0.5) * params.cell;
+                    let y = (cy as f32 + 0.5) * params.cell;
+                    // The stamp's weight at each vote, as in the heatmap, averages its scale.
+                    let (mut sw, mut ss) = (0.0f32, 0.0f32);
+                    for v in group.iter() {
+                        let d2 = (v.x - x).powi(2) + (v.y - y).powi(2);
+                        let g = v.weight * (-d2 / (2.0 * params.sigma * params.sigma)).exp();
+                        sw += g;
+                        ss += g * v.scale;
+                    }
+                    let scale = if sw > 0.0 { ss / sw } else { 1.0 };
+                    Peak {
+                        class,
+                        x,
+                        y,
+                        value,
+                        scale,
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    peaks.sort_by(|a, b| b.value.total_cmp(&a.value).then(a.class.cmp(&b.class)));
+    let mut out: Vec<Candidate> = Vec::new();
+    let mut used = vec![false; peaks.len()];
+    for i in 0..peaks.len() {
+        if used[i] {
+            continue;
+        }
+        let p = &peaks[i];
+        let (tw, th) = template_size(p.class);
+        let (width, height) = (tw * p.scale, th * p.scale);
+        let radius = params.nms_fraction * width.min(height);
+        let mut labels: Vec<(u32, f32)> = Vec::new();
+        for (j, q) in peaks.iter().enumerate().skip(i) {
+            if used[j] || (q.x - p.x).hypot(q.y - p.y) > radius {
+                continue;
+            }
+            used[j] = true;
+            // Peaks are in decreasing order: the first seen per class is its strongest.
+            if !labels.iter().any(|(c, _)| *c == q.class) {
+                labels.push((q.class, q.value));
+            }
+        }
+        labels.truncate(params.top_labels.max(1));
+        let total: f32 = labels.iter().map(|(_, v)| v).sum();
+        for l in &mut labels {
+            l.1 /= total;
+        }
+        out.push(Candidate {
+            x: p.x,
+            y: p.y,
+            width,
+            height,
+            score: p.value,
+            labels,
+        });
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blurred_impulses_equal_stamped_gaussians() {
+        let (w, h) = (23, 17);
+        let sigma = 1.7;
+        let impulses = [
+            (3.2, 4.9, 1.0),
+            (20.5, 1.1, 0.5),
+            (11.0, 8.0, 2.0),
+            (11.4, 8.7, 0.3),
+        ];
+        let mut map = Heatmap::new(w, h);
+        for &(x, y, wt) in &impulses {
+            map.impulse(x, y, wt);
+        }
+        map.blur(sigma);
+        let r = (3.0f32 * sigma).ceil() as i32;
+        let mut stamped = Heatmap::new(w, h);
+        for &(x, y, wt) in &impulses {
+            let (cx, cy) = (x.floor() as i32, y.floor() as i32);
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    let (px, py) = (cx + dx, cy + dy);
+                    if px < 0 || py < 0 || px >= w as i32 || py >= h as i32 {
+                        continue;
+                    }
+                    let g = (-((dx * dx + dy * dy) as f32) / (2.0 * sigma * sigma)).exp();
+                    stamped.cells[py as usize * w + px as usize] += wt * g;
+                }
+            }
+        }
+        let max = stamped.cells.iter().cloned().fold(0.0, f32::max);
+        assert!(max > 1.0);
+        for (a, b) in map.cells.iter().zip(&stamped.cells) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn peaks_are_local_maxima_above_epsilon() {
+        let mut map = Heatmap::new(10, 10);
+        map.impulse(2.0, 2.0, 3.0);
+        map.impulse(7.0, 7.0, 1.0);
+        map.blur(1.0);
+        let p = map.peaks(0.0, 10);
+        assert_eq!(p.len(), 2);
+        assert_eq!((p[0].0, p[0].1), (2, 2));
+        assert_eq!((p[1].0, p[1].1), (7, 7));
+        assert!(map.peaks(1.5, 10).len() == 1);
+    }
+
+    #[test]
+    fn candidates_at_vote_clusters_with_soft_labels() {
+        let mut votes = Vec::new();
+        // Class 3 strongly at (100, 60); class 1 weakly at the same place; class 2 at (300, 200).
+        for i in 0..40 {
+            let j = (i % 5) as f32 - 2.0;
+            votes.push(Vote {
+                class: 3,
+                x: 100.0 + j,
+                y: 60.0 - j,
+                weight: 1.0,
+                scale: 0.5,
+            });
+            if i % 4 == 0 {
+                votes.push(Vote {
+                    class: 1,
+                    x: 102.0,
+                    y: 61.0,
+                    weight: 1.0,
+                    scale: 0.5,
+                });
+            }
+            votes.push(Vote {
+                class: 2,
+                x: 300.0 + j,
+                y: 200.0,
+                weight: 0.7,
+                scale: 1.0,
+            });
+        }
+        let params = VoteParams::default();
+        let c = candidates(&votes, (400, 300), &params, |_| (80.0, 120.0)).unwrap();
+        assert_eq!(c.len(), 2, "{c:?}");
+        assert_eq!(c[0].labels[0].0, 3);
+        assert_eq!(c[0].labels[1].0, 1);
+        assert!((c[0].x - 100.0).abs() <= 5.0 && (c[0].y - 60.0).abs() <= 5.0);
+        assert!((c[0].width - 40.0).abs() < 1e-3 && (c[0].height - 60.0).abs() < 1e-3);
+        let total: f32 = c[0].labels.iter().map(|l| l.1).sum();
+        assert!((total - 1.0).abs() < 1e-5);
+        assert!(c[0].labels[0].1 > 0.7);
+        assert_eq!(c[1].labels, vec![(2, 1.0)]);
+        assert!((c[1].x - 300.0).abs() <= 5.0 && (c[1].y - 200.0).abs() <= 5.0);
+    }
+
+    #[test]
+    fn bad_parameters_are_errors() {
+        let p = VoteParams {
+            sigma: 0.0,
+            ..VoteParams::default()
+        };
+        assert_eq!(
+            candidates(&[], (10, 10), &p, |_| (1.0, 1.0)),
+            Err(VoteError::Sigma(0.0))
+        );
+        let p = VoteParams {
+            cell: f32::NAN,
+            ..VoteParams::default()
+        };
+        assert!(matches!(
+            candidates(&[], (10, 10), &p, |_| (1.0, 1.0)),
+            Err(VoteError::Cell(_))
+        ));
+        let p = VoteParams::default();
+        assert_eq!(
+            candidates(&[], (0, 10), &p, |_| (1.0, 1.0)),
+            Err(VoteError::EmptyFrame(0, 10))
+        );
+        assert_eq!(candidates(&[], (10, 10), &p, |_| (1.0, 1.0)), Ok(vec![]));
+    }
+}
