@@ -1,7 +1,9 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
 
 pub mod dsift;
+pub mod library;
 pub mod nbnn;
+pub mod recognize;
 pub mod vote;
 
 pub use dsift::{dense_sift, Descriptors, DsiftError, DsiftParams, ImageView, Keypoint};

@@ -1,0 +1,196 @@
+//! Per-frame recognition (paper IV-C-2): dense SIFT over the frame at a few scales, each
+//! descriptor's nearest neighbour in every product (NBNN), the k best products of each
+//! descriptor voting toward their matched templates' centres (local NBNN weights), and the
+//! heatmap peaks as candidates with soft labels.
+
+use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView, Keypoint};
+use crate::library::Library;
+use crate::nbnn::{NnError, NO_MATCH};
+use crate::vote::{candidates, Candidate, Vote, VoteError, VoteParams};
+use image::GrayImage;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    /// Descriptor grid step over the frame, pixels.
+    pub step: usize,
+    /// Bin sizes the frame is described at; matches against template scales give the scale
+    /// ratios a product can appear at.
+    pub bin_sizes: Vec<usize>,
+    /// Products each descriptor votes for (local NBNN's k); the (k+1)-th distance is the
+    /// background its votes are weighted against.
+    pub top_k: usize,
+    pub vote: VoteParams,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            step: 5,
+            bin_sizes: vec![4, 6, 8],
+            top_k: 10,
+            vote: VoteParams::default(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecognizeError {
+    #[error(transparent)]
+    Sift(#[from] DsiftError),
+    #[error(transparent)]
+    Match(#[from] NnError),
+    #[error(transparent)]
+    Vote(#[from] VoteError),
+}
+
+/// The frame's descriptors (low-contrast ones dropped: they are all zeros and match nothing in
+/// particular) with their keypoints.
+pub fn describe(
+    img: &GrayImage,
+    step: usize,
+    bin_sizes: &[usize],
+) -> Result<(Vec<f32>, Vec<Keypoint>), DsiftError> {
+    let pixels = luma_to_f32(img);
+    let view = ImageView::new(img.width() as usize, img.height() as usize, &pixels)?;
+    let mut data = Vec::new();
+    let mut kps = Vec::new();
+    for &bin in bin_sizes {
+        let d = dense_sift(
+            view,
+            &DsiftParams {
+                step,
+                ..DsiftParams::for_bin_size(bin)
+            },
+        )?;
+        for (i, kp) in d.keypoints.iter().enumerate() {
+            if let (false, Some(v)) = (kp.low_contrast, d.get(i)) {
+                data.extend_from_slice(v);
+                kps.push(*kp);
+            }
+        }
+    }
+    Ok((data, kps))
+}
+
+/// Hough votes of already extracted frame descriptors.
+pub fn votes(
+    lib: &Library,
+    queries: &[f32],
+    keypoints: &[Keypoint],
+    top_k: usize,
+) -> Result<Vec<Vote>, NnError> {
+    let top = lib.index().nearest_top_k(queries, top_k)?;
+    let mut out = Vec::with_capacity(keypoints.len() * top.k);
+    for (q, kp) in keypoints.iter().enumerate() {
+        let bg = top.background[q];
+        for m in top.of_query(q) {
+            if m.index == NO_MATCH {
+                break;
+            }
+            let i = m.index as usize;
+            let t = &lib.templates[lib.template_of[i] as usize];
+            let ratio = kp.scale / lib.scale[i];
+            let dx = (t.width as f32 / 2.0 - lib.x[i]) * ratio;
+            let dy = (t.height as f32 / 2.0 - lib.y[i]) * ratio;
+            // With fewer than k + 1 products there is no background: vote by closeness alone.
+            let weight = if bg.is_finite() {
+                bg - m.dist
+            } else {
+                1.0 / (1.0 + m.dist)
+            };
+            out.push(Vote {
+                class: m.class,
+                x: kp.x + dx,
+                y: kp.y + dy,
+                weight,
+                scale: ratio,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// Product candidates in one frame, strongest first.
+pub fn recognize_frame(
+    lib: &Library,
+    img: &GrayImage,
+    params: &Params,
+) -> Result<Vec<Candidate>, RecognizeError> {
+    let (data, kps) = describe(img, params.step, &params.bin_sizes)?;
+    let v = votes(lib, &data, &kps, params.top_k)?;
+    let sizes = lib.mean_template_size();
+    Ok(candidates(
+        &v,
+        (img.width(), img.height()),
+        &params.vote,
+        |c| sizes.get(c as usize).copied().unwrap_or((1.0, 1.0)),
+    )?)
+}
+
+/// Image-level classification: the product whose heatmap peaks highest, with that peak.
+pub fn classify_image(
+    lib: &Library,
+    img: &GrayImage,
+    params: &Params,
+) -> Result<Option<(u32, f32)>, RecognizeError> {
+    let c = recognize_frame(lib, img, params)?;
+    Ok(c.first()
+        .and_then(|c| c.labels.first().map(|l| (l.0, c.score))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::library::tests::{product, texture};
+    use crate::library::{BuildParams, TemplateImage};
+
+    #[test]
+    fn pasted_templates_are_found_where_they_were_pasted() {
+        let templates: Vec<GrayImage> = (0..4).map(|i| texture(70, 90, 20 + i)).collect();
+        let lib = Library::from_images(
+            templates
+                .iter()
+                .enumerate()
+                .map(|(i, t)| {
+                    (
+                        product(i, "d"),
+                        vec![TemplateImage {
+                            image: t.clone(),
+                            mask: None,
+                        }],
+                    )
+                })
+                .collect(),
+            &BuildParams::default(),
+        )
+        .unwrap();
+        // Products 2 and 0 pasted at known places on a different texture.
+        let mut frame = texture(320, 240, 99);
+        let placed = [(2usize, 30u32, 40u32), (0, 200, 120)];
+        for &(p, x0, y0) in &placed {
+            for (x, y, v) in templates[p].enumerate_pixels() {
+                frame.put_pixel(x0 + x, y0 + y, *v);
+            }
+        }
+        let params = Params {
+            bin_sizes: vec![4, 8],
+            top_k: 2,
+            ..Params::default()
+        };
+        let c = recognize_frame(&lib, &frame, &params).unwrap();
+        assert!(c.len() >= 2, "{c:?}");
+        for &(p, x0, y0) in &placed {
+            let (cx, cy) = (x0 as f32 + 35.0, y0 as f32 + 45.0);
+            let hit = c[..2]
+                .iter()
+                .find(|c| (c.x - cx).hypot(c.y - cy) < 10.0)
+                .unwrap_or_else(|| panic!("nothing at ({cx}, {cy}): {:?}", &c[..2]));
+            assert_eq!(hit.labels[0].0 as usize, p, "{hit:?}");
+            assert!((hit.width - 70.0).abs() < 15.0, "{hit:?}");
+        }
+        let top = classify_image(&lib, &frame, &params)
+            .unwrap()
+            .map(|c| c.0 as usize);
+        assert!(top == Some(2) || top == Some(0), "{top:?}");
+    }
+}
