@@ -5,7 +5,7 @@
 
 use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView, Keypoint};
 use crate::library::Library;
-use crate::nbnn::{NnError, NO_MATCH};
+use crate::nbnn::{NnError, TopK, NO_MATCH};
 use crate::vote::{candidates, Candidate, Vote, VoteError, VoteParams};
 use image::GrayImage;
 
@@ -72,14 +72,8 @@ pub fn describe(
     Ok((data, kps))
 }
 
-/// Hough votes of already extracted frame descriptors.
-pub fn votes(
-    lib: &Library,
-    queries: &[f32],
-    keypoints: &[Keypoint],
-    top_k: usize,
-) -> Result<Vec<Vote>, NnError> {
-    let top = lib.index().nearest_top_k(queries, top_k)?;
+/// Hough votes of frame descriptors from their matches (`top`, one row per keypoint).
+pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
     let mut out = Vec::with_capacity(keypoints.len() * top.k);
     for (q, kp) in keypoints.iter().enumerate() {
         let bg = top.background[q];
@@ -107,7 +101,7 @@ pub fn votes(
             });
         }
     }
-    Ok(out)
+    out
 }
 
 /// Product candidates in one frame, strongest first.
@@ -117,7 +111,8 @@ pub fn recognize_frame(
     params: &Params,
 ) -> Result<Vec<Candidate>, RecognizeError> {
     let (data, kps) = describe(img, params.step, &params.bin_sizes)?;
-    let v = votes(lib, &data, &kps, params.top_k)?;
+    let top = lib.index().nearest_top_k(&data, params.top_k)?;
+    let v = votes(lib, &top, &kps);
     let sizes = lib.mean_template_size();
     Ok(candidates(
         &v,
