@@ -28,6 +28,8 @@ enum Command {
         #[command(subcommand)]
         command: RobotCommand,
     },
+    #[command(flatten)]
+    Tools(crate::cmd::Command),
 }
 
 #[derive(clap::Args)]
@@ -76,6 +78,7 @@ fn open(data: &std::path::Path) -> anyhow::Result<rusqlite::Connection> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Serve(a) => serve(a),
+        Command::Tools(c) => crate::cmd::run(c),
         Command::Robot {
             command: RobotCommand::Add { name, data },
         } => {

@@ -1,6 +1,7 @@
 //! The `dock` binary.
 
 mod cli;
+mod cmd;
 
 use clap::Parser;
 
