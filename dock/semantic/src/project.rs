@@ -1,0 +1,449 @@
+//! A detection's image position → a point on a shelf face in the map frame (paper IV-D): the
+//! camera ray through the pixel meets the shelf face where the laser scan synced to the frame
+//! saw it, and the robot pose takes the point to the map.
+
+use crate::result::SoftLabel;
+use crate::side::ShelfSide;
+use shared::camera::CameraCalibration;
+use shared::geometry::{Point2, Pose2};
+
+/// What recognition hands over for one object candidate in one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageDetection {
+    /// Pixel of the object's centre.
+    pub u: f64,
+    pub v: f64,
+    /// Top classes with their probabilities (eq. 6; renormalised here).
+    pub labels: Vec<SoftLabel>,
+    /// Heatmap peak: how much this sighting counts when merged with others.
+    pub score: f64,
+}
+
+/// A laser scan borrowed from wherever it is stored (run log, simulator): bearings in the
+/// laser frame, counter-clockwise from its x axis.
+#[derive(Debug, Clone, Copy)]
+pub struct ScanView<'a> {
+    pub angle_min_rad: f64,
+    pub angle_increment_rad: f64,
+    pub range_max_m: f64,
+    /// Metres; non-finite or non-positive where there was no return.
+    pub ranges: &'a [f32],
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProjectionConfig {
+    /// Beams either side of the ray's bearing that the face is fitted to.
+    pub beam_half_window: usize,
+    /// Beams farther than this from the window's median range are not the face (a price tag,
+    /// a gap between products).
+    pub outlier_m: f64,
+    /// A point farther than this from every shelf side is not a product on a shelf.
+    pub max_side_distance_m: f64,
+}
+
+impl Default for ProjectionConfig {
+    fn default() -> Self {
+        Self {
+            beam_half_window: 4,
+            outlier_m: 0.05,
+            max_side_distance_m: 0.25,
+        }
+    }
+}
+
+/// A detection placed on a shelf side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProjectedDetection {
+    /// Map frame, metres (z above the floor).
+    pub point: [f64; 3],
+    /// Index into the side list given to [`project_detection`].
+    pub side: usize,
+    pub along_m: f64,
+    pub height_m: f64,
+    pub labels: Vec<SoftLabel>,
+    pub score: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProjectError {
+    #[error("pixel ({u}, {v}) is outside the {width}×{height} image")]
+    OutsideImage {
+        u: f64,
+        v: f64,
+        width: u32,
+        height: u32,
+    },
+    #[error("detection has no usable class probabilities")]
+    NoLabels,
+    #[error("detection score {0} is not a finite non-negative number")]
+    BadScore(f64),
+    #[error(
+        "the scan has too few returns near bearing {bearing_rad:.3} rad to place the shelf face"
+    )]
+    NoDepth { bearing_rad: f64 },
+    #[error("the camera ray does not meet the shelf face in front of the camera")]
+    RayMissesFace,
+    #[error("the point is {distance_m:.2} m from the nearest shelf side it could be seen on")]
+    NoSide { distance_m: f64 },
+}
+
+/// Places one detection on the shelf side it stands on. `laser` is the scanner's pose on the
+/// robot base, `robot` the base's pose in the map when the frame was taken.
+pub fn project_detection(
+    det: &ImageDetection,
+    camera: &CameraCalibration,
+    laser: Pose2,
+    scan: &ScanView<'_>,
+    robot: Pose2,
+    sides: &[ShelfSide],
+    cfg: &ProjectionConfig,
+) -> Result<ProjectedDetection, ProjectError> {
+    let k = &camera.intrinsics;
+    let inside = |x: f64, max: u32| x.is_finite() && (0.0..=f64::from(max)).contains(&x);
+    if !inside(det.u, k.width) || !inside(det.v, k.height) {
+        return Err(ProjectError::OutsideImage {
+            u: det.u,
+            v: det.v,
+            width: k.width,
+            height: k.height,
+        });
+    }
+    if !(det.score.is_finite() && det.score >= 0.0) {
+        return Err(ProjectError::BadScore(det.score));
+    }
+    let labels = normalise_labels(&det.labels).ok_or(ProjectError::NoLabels)?;
+
+    let m = &camera.mount;
+    let origin = [m.x, m.y, m.z];
+    let tip = m.to_base(k.ray(det.u, det.v));
+    let dir = [tip[0] - m.x, tip[1] - m.y, tip[2] - m.z];
+    let o2 = Point2::new(origin[0], origin[1]);
+    let d2 = Point2::new(dir[0], dir[1]);
+    if d2.norm() < 1e-9 {
+        return Err(ProjectError::RayMissesFace);
+    }
+    // The face is found at the bearing (from the laser) of where the ray meets it, which depends
+    // on that depth: start 1 m out along the ray and refine.
+    let mut hit = o2 + d2.normalized();
+    let mut t = 0.0;
+    let laser_inv = laser.inverse();
+    for _ in 0..4 {
+        let q = laser_inv.transform_point(hit);
+        let bearing = libm::atan2(q.y, q.x);
+        let (centre, normal) = fit_face(scan, bearing, cfg)?;
+        let face = laser.transform_point(centre);
+        let n = laser_rotate(laser, normal);
+        let denom = n.dot(d2);
+        if denom.abs() < 1e-9 {
+            return Err(ProjectError::RayMissesFace);
+        }
+        t = n.dot(face - o2) / denom;
+        if !(t.is_finite() && t > 0.0) {
+            return Err(ProjectError::RayMissesFace);
+        }
+        let next = o2 + d2 * t;
+        let moved = next.dist(hit);
+        hit = next;
+        if moved < 1e-4 {
+            break;
+        }
+    }
+    let z = origin[2] + dir[2] * t;
+    let p = robot.transform_point(hit);
+    let cam_map = robot.transform_point(o2);
+
+    let mut best: Option<(usize, f64)> = None;
+    for (i, s) in sides.iter().enumerate() {
+        // Only a face the camera is in front of can be the one it saw.
+        if s.locate(cam_map).1 <= 0.0 {
+            continue;
+        }
+        let d = s.distance(p);
+        if best.is_none_or(|(_, bd)| d < bd) {
+            best = Some((i, d));
+        }
+    }
+    match best {
+        Some((i, d)) if d <= cfg.max_side_distance_m => Ok(ProjectedDetection {
+            point: [p.x, p.y, z],
+            side: i,
+            along_m: sides[i].locate(p).0.clamp(0.0, sides[i].length_m()),
+            height_m: z,
+            labels,
+            score: det.score,
+        }),
+        Some((_, d)) => Err(ProjectError::NoSide { distance_m: d }),
+        None => Err(ProjectError::NoSide {
+            distance_m: f64::INFINITY,
+        }),
+    }
+}
+
+/// Probabilities that sum to one (eq. 6), most likely first; `None` if nothing usable is left.
+pub fn normalise_labels(labels: &[SoftLabel]) -> Option<Vec<SoftLabel>> {
+    let mut out: Vec<SoftLabel> = labels
+        .iter()
+        .filter(|l| l.prob.is_finite() && l.prob > 0.0)
+        .cloned()
+        .collect();
+    let total: f64 = out.iter().map(|l| l.prob).sum();
+    if out.is_empty() || !(total.is_finite() && total > 0.0) {
+        return None;
+    }
+    for l in &mut out {
+        l.prob /= total;
+    }
+    out.sort_by(|a, b| b.prob.total_cmp(&a.prob).then_with(|| a.upc.cmp(&b.upc)));
+    Some(out)
+}
+
+fn laser_rotate(pose: Pose2, v: Point2) -> Point2 {
+    let (s, c) = libm::sincos(pose.theta);
+    Point2::new(c * v.x - s * v.y, s * v.x + c * v.y)
+}
+
+/// The shelf face near `bearing` (laser frame): a point on it and its unit normal, from a
+/// total-least-squares line through the window's beams that agree with their median range, so
+/// an oblique view (the robot turning at an end cap) still gives the right depth off-centre.
+fn fit_face(
+    scan: &ScanView<'_>,
+    bearing: f64,
+    cfg: &ProjectionConfig,
+) -> Result<(Point2, Point2), ProjectError> {
+    let no_depth = ProjectError::NoDepth {
+        bearing_rad: bearing,
+    };
+    if !(scan.angle_increment_rad.is_finite() && scan.angle_increment_rad.abs() > 1e-12) {
+        return Err(no_depth);
+    }
+    let idx = libm::round((bearing - scan.angle_min_rad) / scan.angle_increment_rad);
+    let n = scan.ranges.len() as f64;
+    if !(idx.is_finite() && idx >= 0.0 && idx < n) {
+        return Err(no_depth);
+    }
+    let centre = idx as usize;
+    let lo = centre.saturating_sub(cfg.beam_half_window);
+    let hi = (centre + cfg.beam_half_window + 1).min(scan.ranges.len());
+    let valid = |r: f32| r.is_finite() && r > 0.0 && f64::from(r) < scan.range_max_m;
+    let mut beams: Vec<(f64, f64)> = (lo..hi)
+        .filter(|&i| valid(scan.ranges[i]))
+        .map(|i| {
+            (
+                f64::from(scan.ranges[i]),
+                scan.angle_min_rad + i as f64 * scan.angle_increment_rad,
+            )
+        })
+        .collect();
+    if beams.len() < 2 {
+        return Err(no_depth);
+    }
+    let mut rs: Vec<f64> = beams.iter().map(|b| b.0).collect();
+    rs.sort_by(f64::total_cmp);
+    let median = rs[rs.len() / 2];
+    beams.retain(|b| (b.0 - median).abs() <= cfg.outlier_m);
+    if beams.len() < 2 {
+        return Err(no_depth);
+    }
+    let pts: Vec<Point2> = beams
+        .iter()
+        .map(|&(r, a)| {
+            let (s, c) = libm::sincos(a);
+            Point2::new(r * c, r * s)
+        })
+        .collect();
+    let k = pts.len() as f64;
+    let mean = pts.iter().fold(Point2::default(), |acc, &p| acc + p) * (1.0 / k);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in &pts {
+        let d = *p - mean;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    // Principal axis of the scatter is the face's direction; its normal is the face normal.
+    let angle = 0.5 * libm::atan2(2.0 * sxy, sxx - syy);
+    let (s, c) = libm::sincos(angle);
+    let normal = Point2::new(-s, c);
+    Ok((mean, normal))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::camera::{Intrinsics, Mount};
+
+    /// A straight shelf face on the map line y = 0 (x from 0 to 10) facing +y, and a robot
+    /// driving along it at y = 0.8, shelf on its right.
+    fn scene(robot: Pose2, laser: Pose2, noise: bool) -> (Vec<f32>, ScanView<'static>) {
+        let n = 720;
+        let inc = 2.0 * core::f64::consts::PI / n as f64;
+        let origin = robot.compose(laser);
+        let mut ranges = vec![f32::NAN; n];
+        for (i, r) in ranges.iter_mut().enumerate() {
+            let a = origin.theta - core::f64::consts::PI + i as f64 * inc;
+            let dy = libm::sin(a);
+            if dy < -1e-6 {
+                let t = -origin.y / dy;
+                let x = origin.x + t * libm::cos(a);
+                if (0.0..=10.0).contains(&x) && t < 20.0 {
+                    // A few millimetres of deterministic noise and one stray return.
+                    let jitter = if noise {
+                        0.004 * libm::sin(i as f64 * 1.7)
+                    } else {
+                        0.0
+                    };
+                    *r = (t + jitter) as f32;
+                    if noise && i % 37 == 0 {
+                        *r = (t * 0.6) as f32;
+                    }
+                }
+            }
+        }
+        let view = ScanView {
+            angle_min_rad: -core::f64::consts::PI,
+            angle_increment_rad: inc,
+            range_max_m: 30.0,
+            ranges: &[],
+        };
+        (ranges, view)
+    }
+
+    fn side() -> ShelfSide {
+        ShelfSide {
+            shelf: 0,
+            side: 2,
+            start: Point2::new(10.0, 0.0),
+            end: Point2::new(0.0, 0.0),
+        }
+    }
+
+    fn labels() -> Vec<SoftLabel> {
+        vec![
+            SoftLabel {
+                upc: "a".into(),
+                prob: 1.0,
+            },
+            SoftLabel {
+                upc: "b".into(),
+                prob: 3.0,
+            },
+        ]
+    }
+
+    #[test]
+    fn a_pixel_lands_on_the_face_point_it_was_rendered_from() {
+        let camera = CameraCalibration {
+            intrinsics: Intrinsics::from_hfov(1280, 1024, 1.2),
+            mount: Mount {
+                pitch: 0.15,
+                roll: 0.02,
+                ..Mount::PAPER
+            },
+        };
+        let laser = Pose2::new(0.2, 0.0, 0.0);
+        let cfg = ProjectionConfig::default();
+        // Straight along the shelf, and turned by 0.25 rad so the face is seen obliquely.
+        for robot in [Pose2::new(3.0, 0.8, 0.0), Pose2::new(3.0, 0.9, 0.25)] {
+            let (ranges, view) = scene(robot, laser, true);
+            let view = ScanView {
+                ranges: &ranges,
+                ..view
+            };
+            for truth in [[2.8, 0.0, 0.9], [3.3, 0.0, 0.3], [3.0, 0.0, 0.75]] {
+                let base = robot
+                    .inverse()
+                    .transform_point(Point2::new(truth[0], truth[1]));
+                let cam = camera.mount.to_camera([base.x, base.y, truth[2]]);
+                let px = camera.intrinsics.project(cam).unwrap();
+                let det = ImageDetection {
+                    u: px[0],
+                    v: px[1],
+                    labels: labels(),
+                    score: 2.0,
+                };
+                let p =
+                    project_detection(&det, &camera, laser, &view, robot, &[side()], &cfg).unwrap();
+                let err = ((p.point[0] - truth[0]).powi(2)
+                    + (p.point[1] - truth[1]).powi(2)
+                    + (p.point[2] - truth[2]).powi(2))
+                .sqrt();
+                assert!(err < 0.01, "{robot:?} {truth:?} → {:?} ({err} m)", p.point);
+                assert!((p.along_m - (10.0 - truth[0])).abs() < 0.01);
+                assert!((p.height_m - truth[2]).abs() < 0.01);
+                assert_eq!(p.labels[0].upc, "b");
+                assert!((p.labels[0].prob - 0.75).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_input_and_faraway_faces_are_errors() {
+        let camera = CameraCalibration {
+            intrinsics: Intrinsics::from_hfov(640, 480, 1.0),
+            mount: Mount::PAPER,
+        };
+        let laser = Pose2::default();
+        let robot = Pose2::new(3.0, 0.8, 0.0);
+        let (ranges, view) = scene(robot, laser, false);
+        let view = ScanView {
+            ranges: &ranges,
+            ..view
+        };
+        let cfg = ProjectionConfig::default();
+        let det = ImageDetection {
+            u: 320.0,
+            v: 240.0,
+            labels: labels(),
+            score: 1.0,
+        };
+        let run = |d: &ImageDetection, sides: &[ShelfSide], v: &ScanView<'_>| {
+            project_detection(d, &camera, laser, v, robot, sides, &cfg)
+        };
+        assert!(run(&det, &[side()], &view).is_ok());
+        let off = ImageDetection {
+            u: 700.0,
+            ..det.clone()
+        };
+        assert!(matches!(
+            run(&off, &[side()], &view),
+            Err(ProjectError::OutsideImage { .. })
+        ));
+        let empty = ImageDetection {
+            labels: vec![SoftLabel {
+                upc: "x".into(),
+                prob: f64::NAN,
+            }],
+            ..det.clone()
+        };
+        assert_eq!(run(&empty, &[side()], &view), Err(ProjectError::NoLabels));
+        // The only side is a metre behind the face the laser saw.
+        let far = ShelfSide {
+            start: Point2::new(10.0, -1.0),
+            end: Point2::new(0.0, -1.0),
+            ..side()
+        };
+        assert!(matches!(
+            run(&det, &[far], &view),
+            Err(ProjectError::NoSide { .. })
+        ));
+        // A side seen from behind is never chosen.
+        let behind = ShelfSide {
+            start: Point2::new(0.0, 0.0),
+            end: Point2::new(10.0, 0.0),
+            ..side()
+        };
+        assert!(matches!(
+            run(&det, &[behind], &view),
+            Err(ProjectError::NoSide { .. })
+        ));
+        let blind = vec![f32::NAN; ranges.len()];
+        let blind = ScanView {
+            ranges: &blind,
+            ..view
+        };
+        assert!(matches!(
+            run(&det, &[side()], &blind),
+            Err(ProjectError::NoDepth { .. })
+        ));
+    }
+}
