@@ -91,27 +91,36 @@ pub fn optimal_segments(
     let mut opt = vec![f64::NEG_INFINITY; (kk + 1) * width];
     let mut back = vec![(0u32, 0u32); (kk + 1) * width];
     opt[0] = 0.0;
+    let mut best = vec![0.0; s];
+    let mut arg = vec![0u32; s];
     for j in 1..=s {
         let pj = &prefix[j * t..(j + 1) * t];
         for i in 0..j {
             let pi = &prefix[i * t..(i + 1) * t];
-            let (mut best, mut arg) = (f64::NEG_INFINITY, 0);
+            let (mut b, mut a) = (f64::NEG_INFINITY, 0);
             for d in 0..t {
                 let v = pj[d] - pi[d];
-                if v > best {
-                    best = v;
-                    arg = d;
+                if v > b {
+                    b = v;
+                    a = d;
                 }
             }
-            // Before i objects there are at most i segments.
-            for k in 1..=kk.min(i + 1) {
-                let prev = opt[(k - 1) * width + i];
-                let cand = prev + best;
-                if cand > opt[k * width + j] {
-                    opt[k * width + j] = cand;
-                    back[k * width + j] = (i as u32, arg as u32);
+            best[i] = b;
+            arg[i] = a as u32;
+        }
+        // The k-th segment starts after at least k − 1 objects.
+        for k in 1..=kk.min(j) {
+            let row = &opt[(k - 1) * width..(k - 1) * width + j];
+            let (mut m, mut at) = (f64::NEG_INFINITY, 0);
+            for (i, (&o, &b)) in row.iter().zip(&best[..j]).enumerate().skip(k - 1) {
+                let v = o + b;
+                if v > m {
+                    m = v;
+                    at = i;
                 }
             }
+            opt[k * width + j] = m;
+            back[k * width + j] = (at as u32, arg[at]);
         }
     }
     let total = |k: usize| opt[k * width + s] - penalty(k);
