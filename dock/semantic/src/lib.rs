@@ -2,12 +2,17 @@
 //! virtual map of soft-labelled objects, segmented into departments, evaluated against a stocked
 //! store's ground truth, drawn and exported.
 
+pub mod eval;
+pub mod export;
+pub mod font;
 pub mod project;
+pub mod render;
 pub mod result;
 pub mod segment;
 pub mod side;
 pub mod virtual_map;
 
+pub use eval::{evaluate, DepartmentScore, EvalError, Evaluation};
 pub use project::{project_detection, ImageDetection, ProjectError, ProjectedDetection, ScanView};
 pub use result::{build_semantic_map, DepartmentSection, MapObject, SemanticMap, SoftLabel};
 pub use segment::{segment_map, SegmentConfig};
