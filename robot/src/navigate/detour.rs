@@ -13,7 +13,7 @@ use shared::map::{Cell, OccupancyGrid};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DetourParams {
     /// Side of the square window searched around the robot.
     pub window_m: f64,

@@ -11,11 +11,11 @@ use crate::control::step::{
 };
 use crate::laser::LaserScan;
 use shared::geometry::Pose2;
-use std::sync::mpsc::Receiver;
 use shared::runlog::{
     CameraFrame, Cycle, EncoderReading, EndReason, Event, EventKind, Mode, Odometry, PoseEstimate,
     Ranges, Record, Scan, StopCause, WheelCommand,
 };
+use std::sync::mpsc::Receiver;
 
 pub fn stop_cause(r: StopReason) -> StopCause {
     match r {
@@ -49,6 +49,10 @@ pub fn event_kind(e: &StepEvent) -> EventKind {
         StepEvent::Waypoint(FollowEvent::Finished) => EventKind::TourFinished,
         StepEvent::Stopped(r) => EventKind::Stopped(stop_cause(r)),
         StepEvent::Resumed => EventKind::Resumed,
+        StepEvent::Detour { goal, length_m } => EventKind::Detour {
+            goal: u32::try_from(goal).unwrap_or(u32::MAX),
+            length_m,
+        },
     }
 }
 

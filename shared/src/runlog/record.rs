@@ -260,6 +260,11 @@ pub enum EventKind {
     /// The robot stopped (an obstacle, a fault, lost localization, stale sensors).
     Stopped(StopCause),
     Resumed,
+    /// Blocked, the robot set off on a planned detour to waypoint `goal`, `length_m` long.
+    Detour {
+        goal: u32,
+        length_m: f64,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
