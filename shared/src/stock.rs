@@ -56,8 +56,9 @@ pub struct Span {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Facing {
     pub upc: String,
-    /// Left edge along the side (seen from the aisle, facing the shelf, `start` is on the right:
-    /// `along_m` grows to the viewer's left) and width.
+    /// The facing spans `along_m .. along_m + width_m` along the side. Seen from the aisle,
+    /// facing the shelf, `start` is on the viewer's left and `along_m` grows to the right, so
+    /// `along_m` is the facing's left edge.
     pub along_m: f64,
     /// Bottom edge above the floor.
     pub bottom_m: f64,
