@@ -206,6 +206,8 @@ fn salvages_a_segment_left_by_kill_9() {
 fn storage_full_ends_the_run_with_its_reason() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = WriterConfig {
+        // Small segments, so the device may fill at a rotation as well as mid-segment.
+        segment_max_bytes: 6000,
         reserve_bytes: 4096,
         faults: StorageFaults {
             byte_budget: Some(4096 + 40_000),

@@ -144,11 +144,11 @@ impl RunLogWriter {
                 salvaged: salvaged.len(),
             });
         }
-        let mut budget = Budget::new(config.faults);
-        reserve(dir, config.reserve_bytes, &mut budget)?;
+        let budget = Arc::new(Budget::new(config.faults));
+        reserve(dir, config.reserve_bytes, &budget)?;
         let run_id = header.run_id.clone();
         let stamp = header.start_monotonic_ns;
-        let mut segment = Segment::open(dir, &run_id, 0, budget)?;
+        let mut segment = Segment::open(dir, &run_id, 0, Arc::clone(&budget))?;
         let mut frame = Vec::new();
         encode_frame(&Record::Header(Box::new(header)), &mut frame)?;
         segment
@@ -176,6 +176,7 @@ impl RunLogWriter {
                 run_id,
                 config: config.clone(),
                 segment: Some(segment),
+                budget,
                 report: WriterReport {
                     records: 1,
                     bytes: frame.len() as u64,
@@ -310,6 +311,7 @@ struct Worker {
     run_id: String,
     config: WriterConfig,
     segment: Option<Segment>,
+    budget: Arc<Budget>,
     report: WriterReport,
     shared: Arc<Shared>,
     frame: Vec<u8>,
@@ -357,9 +359,7 @@ impl Worker {
             if reason == EndReason::StorageFull {
                 // Frees the reserve so the End record fits.
                 if fs::remove_file(self.dir.join(RESERVE_FILE)).is_ok() {
-                    if let Some(s) = self.segment.as_mut() {
-                        s.budget.release(self.config.reserve_bytes);
-                    }
+                    self.budget.release(self.config.reserve_bytes);
                 }
             }
         }
@@ -445,18 +445,20 @@ impl Worker {
         Ok(())
     }
 
+    /// Opens the next segment before closing the current one, so that if the storage is full
+    /// the End record still has a segment to go in.
     fn rotate(&mut self) -> Result<(), RunLogError> {
-        let Some(old) = self.segment.take() else {
+        let Some(index) = self.segment.as_ref().map(|s| s.index + 1) else {
             return Ok(());
         };
-        let index = old.index + 1;
-        let path = old.tmp_path.clone();
-        let budget = old.close(&self.dir).map_err(RunLogError::io(&path))?;
-        self.report.syncs += 1;
-        let next = Segment::open(&self.dir, &self.run_id, index, budget)?;
+        let next = Segment::open(&self.dir, &self.run_id, index, Arc::clone(&self.budget))?;
         self.report.bytes += next.written;
         self.report.segments += 1;
-        self.segment = Some(next);
+        if let Some(old) = self.segment.replace(next) {
+            let path = old.tmp_path.clone();
+            old.close(&self.dir).map_err(RunLogError::io(&path))?;
+            self.report.syncs += 1;
+        }
         Ok(())
     }
 }
@@ -504,36 +506,42 @@ fn is_storage_full(e: &io::Error) -> bool {
 }
 
 /// Free space as the writer sees it: unlimited on real storage unless a fault sets a budget.
+/// Shared by the segments, which the writer thread alone uses.
 struct Budget {
     faults: StorageFaults,
-    used: u64,
+    used: AtomicU64,
 }
 
 impl Budget {
     fn new(faults: StorageFaults) -> Self {
-        Self { faults, used: 0 }
+        Self {
+            faults,
+            used: AtomicU64::new(0),
+        }
     }
 
     /// Claims `len` bytes, sleeping as slow storage would; fails as a full device does.
-    fn claim(&mut self, len: usize) -> io::Result<()> {
+    fn claim(&self, len: usize) -> io::Result<()> {
         if let Some(rate) = self.faults.bytes_per_s.filter(|&r| r > 0) {
             std::thread::sleep(Duration::from_secs_f64(len as f64 / rate as f64));
         }
+        let used = self.used.load(Ordering::Relaxed);
         if let Some(limit) = self.faults.byte_budget {
-            if self.used + len as u64 > limit {
+            if used + len as u64 > limit {
                 return Err(io::Error::from(io::ErrorKind::StorageFull));
             }
         }
-        self.used += len as u64;
+        self.used.store(used + len as u64, Ordering::Relaxed);
         Ok(())
     }
 
-    fn release(&mut self, len: u64) {
-        self.used = self.used.saturating_sub(len);
+    fn release(&self, len: u64) {
+        let used = self.used.load(Ordering::Relaxed);
+        self.used.store(used.saturating_sub(len), Ordering::Relaxed);
     }
 }
 
-fn reserve(dir: &Path, bytes: u64, budget: &mut Budget) -> Result<(), RunLogError> {
+fn reserve(dir: &Path, bytes: u64, budget: &Budget) -> Result<(), RunLogError> {
     if bytes == 0 {
         return Ok(());
     }
@@ -558,11 +566,16 @@ struct Segment {
     unsynced: u64,
     last_sync: Instant,
     opened: Instant,
-    budget: Budget,
+    budget: Arc<Budget>,
 }
 
 impl Segment {
-    fn open(dir: &Path, run_id: &str, index: u32, budget: Budget) -> Result<Self, RunLogError> {
+    fn open(
+        dir: &Path,
+        run_id: &str,
+        index: u32,
+        budget: Arc<Budget>,
+    ) -> Result<Self, RunLogError> {
         let tmp_path = dir.join(format!("{index:06}{OPEN_SUFFIX}"));
         let file = OpenOptions::new()
             .write(true)
@@ -587,8 +600,11 @@ impl Segment {
             segment_index: index,
             run_id: run_id.to_owned(),
         })?;
-        seg.write_bytes(&header)
-            .map_err(RunLogError::io(&seg.tmp_path))?;
+        if let Err(e) = seg.write_bytes(&header) {
+            // Nothing in it: leave no empty segment behind.
+            let _ = fs::remove_file(&seg.tmp_path);
+            return Err(RunLogError::io(&seg.tmp_path)(e));
+        }
         // The new name must survive a crash, or salvage would not find the segment.
         sync_dir(dir)?;
         Ok(seg)
@@ -618,13 +634,12 @@ impl Segment {
         Ok(())
     }
 
-    /// fsync, rename to the final name, fsync the directory; hands back the budget.
-    fn close(self, dir: &Path) -> io::Result<Budget> {
+    /// fsync, rename to the final name, fsync the directory.
+    fn close(self, dir: &Path) -> io::Result<()> {
         self.file.sync_all()?;
         let done = dir.join(format!("{:06}{SEGMENT_SUFFIX}", self.index));
         fs::rename(&self.tmp_path, &done)?;
-        File::open(dir)?.sync_all()?;
-        Ok(self.budget)
+        File::open(dir)?.sync_all()
     }
 }
 
