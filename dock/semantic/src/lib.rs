@@ -13,7 +13,9 @@ pub mod side;
 pub mod virtual_map;
 
 pub use eval::{evaluate, DepartmentScore, EvalError, Evaluation};
-pub use project::{project_detection, ImageDetection, ProjectError, ProjectedDetection, ScanView};
+pub use project::{
+    project_detection, ImageDetection, ProjectError, ProjectedDetection, ProjectionConfig, ScanView,
+};
 pub use result::{build_semantic_map, DepartmentSection, MapObject, SemanticMap, SoftLabel};
 pub use segment::{segment_map, SegmentConfig};
 pub use side::ShelfSide;
