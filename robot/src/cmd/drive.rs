@@ -55,6 +55,12 @@ pub fn run(args: Args) -> Result<()> {
         "--speed {} m/s is outside (0, 1.4]",
         args.speed
     );
+    // A camera named wrongly is refused before anything moves; a simulated one connects when
+    // the simulator is up.
+    let camera = match &args.camera {
+        Some(dev) => Some(start_camera(dev, args.camera_rate)?),
+        None => None,
+    };
     let map = shared::map_io::load_ros_map(&args.map)?;
     let tour = read_tour(&args.tour)?;
     std::fs::create_dir_all(&args.out)
@@ -75,11 +81,6 @@ pub fn run(args: Args) -> Result<()> {
     motor
         .connect()
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
-
-    let camera = match &args.camera {
-        Some(dev) => Some(start_camera(dev, args.camera_rate)?),
-        None => None,
-    };
 
     let clock = crate::control::clock::MonotonicClock;
     let mut controller = Controller::new(
