@@ -70,6 +70,15 @@ pub fn run(args: Args) -> Result<()> {
         "--speed {} m/s is outside (0, 1.4]",
         args.speed
     );
+    // A camera named wrongly is refused before anything moves; a simulated one connects when
+    // the simulator is up.
+    let (camera, frames) = match &args.camera {
+        Some(dev) => {
+            let (thread, dropped, frames) = start_camera(dev, args.camera_rate)?;
+            (Some((thread, dropped)), Some(frames))
+        }
+        None => (None, None),
+    };
     let map = shared::map_io::load_ros_map(&args.map)?;
     let tour = read_tour(&args.tour)?;
     std::fs::create_dir_all(&args.out)
@@ -90,14 +99,6 @@ pub fn run(args: Args) -> Result<()> {
     motor
         .connect()
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
-
-    let (camera, frames) = match &args.camera {
-        Some(dev) => {
-            let (thread, dropped, frames) = start_camera(dev, args.camera_rate)?;
-            (Some((thread, dropped)), Some(frames))
-        }
-        None => (None, None),
-    };
 
     let clock = crate::control::clock::MonotonicClock;
     let start_ns = crate::control::clock::Clock::now_ns(&clock);
