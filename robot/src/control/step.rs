@@ -173,6 +173,10 @@ const CARROT_STRIDE_M: f64 = 0.25;
 
 /// Blocked this long, the robot plans a detour (before trying the manoeuvre), at most this often.
 const REPLAN_EVERY_NS: u64 = 3_000_000_000;
+/// Not 10 cm from where it was this long ago, the robot counts as stuck even when the avoidance
+/// still finds a heading (it creeps toward an obstacle at a time-to-collision speed near zero).
+const STALL_NS: u64 = 6_000_000_000;
+const STALL_M: f64 = 0.1;
 /// A detour is given up after this long, and ends within this distance of its goal.
 const DETOUR_FOR_NS: u64 = 30_000_000_000;
 const DETOUR_ARRIVE_M: f64 = 0.3;
@@ -206,6 +210,8 @@ pub struct Controller {
     detour_goal: Option<(usize, u64)>,
     /// The closest the robot has come to the detour's end so far.
     detour_best_m: f64,
+    /// Where and when the robot last was 10 cm from here, for the stall check.
+    stall_ref: (Point2, u64),
     last_replan_ns: Option<u64>,
     /// The tour's next waypoints, handed to the detour planner.
     ahead: Vec<Point2>,
@@ -240,6 +246,7 @@ impl Controller {
             detour: Detour::new(config.detour),
             detour_goal: None,
             detour_best_m: f64::INFINITY,
+            stall_ref: (tour.dock.position(), now_ns),
             last_replan_ns: None,
             ahead: Vec::with_capacity(config.detour.max_lookahead_waypoints),
             map: map.clone(),
@@ -463,6 +470,14 @@ impl Controller {
             }
             self.unsticking_until = None;
             self.blocked_since = None;
+        }
+        if pose.position().dist(self.stall_ref.0) > STALL_M {
+            self.stall_ref = (pose.position(), now);
+        }
+        let stalled = now.saturating_sub(self.stall_ref.1) >= STALL_NS;
+        if stalled && !(out.blocked || out.stop) && self.try_detour(pose, now, events) {
+            self.stall_ref = (pose.position(), now);
+            return (Mode::Driving, out.cmd);
         }
         if !(out.blocked || out.stop) {
             self.blocked_since = None;
