@@ -136,6 +136,13 @@ pub fn plan(grid: &OccupancyGrid, map_path: &Path) -> Result<Tour> {
 pub fn run(cfg: &RunConfig) -> Result<Report> {
     std::fs::create_dir_all(&cfg.out)
         .with_context(|| format!("cannot create {}", cfg.out.display()))?;
+    // A run replaces the previous one in its output folder, run log included (the run log
+    // itself refuses to mix two runs in one directory).
+    let log = cfg.out.join("log");
+    if log.exists() {
+        std::fs::remove_dir_all(&log)
+            .with_context(|| format!("cannot replace the previous run log {}", log.display()))?;
+    }
     let (grid, tour) = map_and_tour(cfg)?;
     let (report, tracks, boxes) = match cfg.transport {
         Transport::Inproc => inproc::run(cfg, &grid, &tour)?,
