@@ -1,6 +1,8 @@
 //! Upload throughput on loopback through the robot's client and the dock, against a plain copy
 //! of the same bytes (with and without fsync, since the dock syncs each segment).
 //! `UPLOAD_BENCH_MIB` (default 256) sets the total, split in 32 MiB segments.
+//! Then the ingestion rate: a segment of `INGEST_BENCH_FRAMES` (default 500) 200 KB camera
+//! frames at 10 Hz with 40 Hz scans and poses, parsed, synced and written in frames per second.
 
 use std::io::Write;
 use std::path::Path;
@@ -31,6 +33,102 @@ fn write_segments(dir: &Path, total_mib: usize) -> Vec<std::path::PathBuf> {
             p
         })
         .collect()
+}
+
+/// A run-log segment of `frames` camera frames at 10 Hz, 40 Hz scans, 20 Hz poses.
+fn run_segment(path: &Path, frames: u64) {
+    use shared::runlog::*;
+    const MS: u64 = 1_000_000;
+    let mut bytes = encode_segment_header(&SegmentHeader {
+        format_version: FORMAT_VERSION,
+        segment_index: 0,
+        run_id: "bench-ingest".into(),
+    })
+    .expect("header");
+    let end = frames * 100 * MS;
+    let mut t = 0;
+    let mut k = 0u64;
+    let ranges: Vec<f32> = (0..1081).map(|i| 1.0 + i as f32 * 0.001).collect();
+    while t <= end + 100 * MS {
+        let mut recs = vec![Record::Scan(Scan {
+            stamp_ns: t,
+            seq: k,
+            angle_min: -2.35,
+            angle_increment: 0.004363,
+            range_max: 30.0,
+            ranges: Ranges::from_metres(&ranges),
+        })];
+        if k % 2 == 0 {
+            recs.push(Record::PoseEstimate(PoseEstimate {
+                stamp_ns: t,
+                pose: shared::geometry::Pose2 {
+                    x: t as f64 * 1e-9 * 0.3,
+                    y: 1.0,
+                    theta: 0.0,
+                },
+                cov: [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]],
+                filter_updated: true,
+            }));
+        }
+        if k % 4 == 1 && k / 4 < frames {
+            recs.push(Record::CameraFrame(CameraFrame {
+                stamp_ns: t,
+                seq: k / 4,
+                width: 1280,
+                height: 1024,
+                jpeg: vec![(k % 251) as u8; 200_000],
+            }));
+        }
+        for r in &recs {
+            encode_frame(r, &mut bytes).expect("frame");
+        }
+        t += 25 * MS;
+        k += 1;
+    }
+    std::fs::write(path, bytes).expect("segment");
+}
+
+fn ingest_rate(work: &Path) -> (u64, Duration) {
+    let frames: u64 = std::env::var("INGEST_BENCH_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(500);
+    let data = work.join("ingest");
+    std::fs::create_dir_all(&data).expect("dir");
+    let path = data.join("segment.rlog");
+    run_segment(&path, frames);
+    let mut conn = dock::db::open(&server::db_path(&data)).expect("db");
+    // A segment row for the frames to reference.
+    conn.execute_batch(
+        "INSERT INTO robots (id, name, token_sha256, created_ms) VALUES (1, 'b', x'00', 0);
+         INSERT INTO runs (id, robot_id, name, created_ms) VALUES (1, 1, 'bench-ingest', 0);
+         INSERT INTO uploads (id, robot_id, run_id, segment_name, client_name, size, sha256, created_ms)
+             VALUES (1, 1, 1, 's', 's', 0, '', 0);
+         INSERT INTO segments (id, upload_id, run_id, name, path, size, sha256, stored_ms)
+             VALUES (1, 1, 1, 's', 'segment.rlog', 0, '', 0);",
+    )
+    .expect("rows");
+    let input = dock::jobs::ingest::IngestInput {
+        segment_id: 1,
+        robot: "b".into(),
+        run: "bench-ingest".into(),
+        path,
+        attempt: 1,
+    };
+    let t = Instant::now();
+    let write = dock::ingest::ingest_segment(&input, &data, &dock::ingest::IngestConfig::default())
+        .expect("ingest");
+    let tx = conn.transaction().expect("tx");
+    write(&tx).expect("rows");
+    tx.commit().expect("commit");
+    let took = t.elapsed();
+    let stored: i64 = conn
+        .query_row("SELECT COUNT(*) FROM frames WHERE flag = 'ok'", [], |r| {
+            r.get(0)
+        })
+        .expect("count");
+    assert_eq!(u64::try_from(stored).ok(), Some(frames));
+    (frames, took)
 }
 
 fn main() {
@@ -140,5 +238,12 @@ fn main() {
         "  ratio upload/copy = {:.2}, upload/(copy+fsync) = {:.2}",
         upload.as_secs_f64() / copy.as_secs_f64(),
         upload.as_secs_f64() / copy_sync.as_secs_f64()
+    );
+    let (frames, took) = ingest_rate(work.path());
+    let _ = writeln!(
+        out,
+        "ingest bench: {frames} frames of 200 KB (+ 40 Hz scans, 20 Hz poses) in {:.3} s = {:.0} frames/s",
+        took.as_secs_f64(),
+        frames as f64 / took.as_secs_f64()
     );
 }
