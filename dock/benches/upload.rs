@@ -58,7 +58,7 @@ fn run_segment(path: &Path, frames: u64) {
             range_max: 30.0,
             ranges: Ranges::from_metres(&ranges),
         })];
-        if k % 2 == 0 {
+        if k.is_multiple_of(2) {
             recs.push(Record::PoseEstimate(PoseEstimate {
                 stamp_ns: t,
                 pose: shared::geometry::Pose2 {
