@@ -46,6 +46,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let list = std::fs::read_to_string(data.join("train_subset.txt"))?;
     let (mut n, mut vote_fine, mut vote_coarse, mut nbnn_fine, mut nbnn_coarse) = (0, 0, 0, 0, 0);
     let t = Instant::now();
+    let mut stages = [0.0f64; 3];
+    let mut queries = 0usize;
     for line in list
         .lines()
         .filter(|l| l.starts_with("train/Packages/"))
@@ -57,12 +59,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         };
         let img = image::open(data.join(rel))?.to_luma8();
+        let t0 = Instant::now();
         let (q, kps) = describe(&img, params.step, &params.bin_sizes)?;
+        let t1 = Instant::now();
         let top = lib.index().nearest_top_k(&q, params.top_k)?;
+        let t2 = Instant::now();
         let v = votes(&lib, &top, &kps);
         let c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
             sizes[c as usize]
         })?;
+        stages[0] += (t1 - t0).as_secs_f64();
+        stages[1] += (t2 - t1).as_secs_f64();
+        stages[2] += t2.elapsed().as_secs_f64();
+        queries += kps.len();
         let by_vote = c
             .first()
             .and_then(|c| c.labels.first())
@@ -91,6 +100,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         params.vote.sigma,
         params.top_k,
         t.elapsed().as_secs_f64() / n.max(1) as f64
+    );
+    println!(
+        "per photo: {:.0} descriptors; dense SIFT {:.3} s, NN {:.3} s, voting {:.3} s",
+        queries as f64 / n.max(1) as f64,
+        stages[0] / n.max(1) as f64,
+        stages[1] / n.max(1) as f64,
+        stages[2] / n.max(1) as f64
     );
     println!(
         "voting (highest peak): top-1 fine {:.1} %, coarse {:.1} %",

@@ -107,7 +107,7 @@ impl Default for BuildParams {
         Self {
             step: 5,
             bin_sizes: vec![4, 8],
-            max_per_product: 1500,
+            max_per_product: 300,
             seed: 1,
         }
     }
