@@ -142,21 +142,41 @@ impl PartialEq for Library {
     }
 }
 
-struct Parts {
-    products: Vec<LibraryProduct>,
-    templates: Vec<LibraryTemplate>,
-    dim: usize,
-    descriptors: Vec<f32>,
-    template_of: Vec<u32>,
-    x: Vec<f32>,
-    y: Vec<f32>,
-    scale: Vec<f32>,
+/// A library's contents before packing: what [`Library::from_parts`] checks and indexes.
+pub struct Parts {
+    pub products: Vec<LibraryProduct>,
+    pub templates: Vec<LibraryTemplate>,
+    pub dim: usize,
+    pub descriptors: Vec<f32>,
+    pub template_of: Vec<u32>,
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub scale: Vec<f32>,
 }
 
 impl Library {
-    fn from_parts(p: Parts) -> Result<Self, LibraryError> {
+    /// Checks that the arrays agree and indexes the descriptors (also for synthetic libraries).
+    pub fn from_parts(p: Parts) -> Result<Self, LibraryError> {
         if p.products.is_empty() {
             return Err(LibraryError::NoProducts);
+        }
+        let n = p.template_of.len();
+        if [p.x.len(), p.y.len(), p.scale.len()] != [n; 3]
+            || Some(p.descriptors.len()) != n.checked_mul(p.dim)
+        {
+            return Err(LibraryError::Corrupt("descriptor arrays differ in length"));
+        }
+        if p.templates
+            .iter()
+            .any(|t| t.product as usize >= p.products.len())
+        {
+            return Err(LibraryError::Corrupt("template of an unknown product"));
+        }
+        if p.template_of
+            .iter()
+            .any(|&t| t as usize >= p.templates.len())
+        {
+            return Err(LibraryError::Corrupt("descriptor of an unknown template"));
         }
         let labels: Vec<u32> = p
             .template_of
