@@ -791,6 +791,33 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn from_parts_checks_array_lengths_and_references() {
+        let parts = |template_of: Vec<u32>, x: Vec<f32>| Parts {
+            products: vec![product(0, "a")],
+            templates: vec![LibraryTemplate {
+                product: 0,
+                width: 10,
+                height: 10,
+            }],
+            dim: 2,
+            descriptors: vec![0.5; 2 * template_of.len()],
+            y: x.clone(),
+            scale: x.clone(),
+            template_of,
+            x,
+        };
+        assert!(Library::from_parts(parts(vec![0, 0], vec![1.0, 2.0])).is_ok());
+        assert!(matches!(
+            Library::from_parts(parts(vec![0, 0], vec![1.0])),
+            Err(LibraryError::Corrupt(_))
+        ));
+        assert!(matches!(
+            Library::from_parts(parts(vec![0, 1], vec![1.0, 2.0])),
+            Err(LibraryError::Corrupt(_))
+        ));
+    }
+
+    #[test]
     fn folder_tree_build() {
         let dir = tempfile::tempdir().unwrap();
         for (d, p, seed) in [
