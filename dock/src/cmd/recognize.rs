@@ -18,7 +18,8 @@ pub struct RecognizeArgs {
 }
 
 pub fn run(args: RecognizeArgs) -> anyhow::Result<()> {
-    let lib = Library::load(&args.library)?;
+    let lib = Library::load(&args.library)
+        .with_context(|| format!("loading the library {}", args.library.display()))?;
     let params = Params::default();
     let mut out = std::io::stdout().lock();
     for path in &args.images {
