@@ -8,14 +8,7 @@ use std::path::{Path, PathBuf};
 
 /// A 14 m × 10 m shop with two aisles, saved as a ROS map.
 fn small_store(dir: &Path) -> PathBuf {
-    let store = generate(&SynthParams {
-        seed: 3,
-        aisles: 2,
-        width_m: 14.0,
-        height_m: 10.0,
-        ..SynthParams::default()
-    })
-    .unwrap();
+    let store = generate(&SynthParams::corner_shop()).unwrap();
     shared::map_io::save_ros_map(&store.grid, dir, "store").unwrap()
 }
 

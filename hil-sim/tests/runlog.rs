@@ -13,14 +13,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn small_store(dir: &Path) -> PathBuf {
-    let store = generate(&SynthParams {
-        seed: 3,
-        aisles: 2,
-        width_m: 14.0,
-        height_m: 10.0,
-        ..SynthParams::default()
-    })
-    .unwrap();
+    let store = generate(&SynthParams::corner_shop()).unwrap();
     shared::map_io::save_ros_map(&store.grid, dir, "store").unwrap()
 }
 

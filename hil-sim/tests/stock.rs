@@ -23,14 +23,7 @@ struct Store {
 
 /// A 14 m × 10 m shop with two aisles, saved as a ROS map, and its planned tour's sides.
 fn small_store(dir: &Path) -> Store {
-    let s = synth(&SynthParams {
-        seed: 3,
-        aisles: 2,
-        width_m: 14.0,
-        height_m: 10.0,
-        ..SynthParams::default()
-    })
-    .unwrap();
+    let s = synth(&SynthParams::corner_shop()).unwrap();
     let map = shared::map_io::save_ros_map(&s.grid, dir, "store").unwrap();
     let shelves = extract_shelves(&s.grid, &PlanParams::default().shelves);
     let tour = hil_sim::run::plan(&s.grid, &map).unwrap();

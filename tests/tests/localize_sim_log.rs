@@ -13,14 +13,7 @@ use shared::geometry::{wrap_angle, Pose2};
 #[test]
 fn offline_localization_of_a_simulated_run_tracks_the_truth() {
     let dir = tempfile::tempdir().unwrap();
-    let store = generate(&SynthParams {
-        seed: 3,
-        aisles: 2,
-        width_m: 14.0,
-        height_m: 10.0,
-        ..SynthParams::default()
-    })
-    .unwrap();
+    let store = generate(&SynthParams::corner_shop()).unwrap();
     let map = shared::map_io::save_ros_map(&store.grid, dir.path(), "store").unwrap();
     let log = dir.path().join("run.carmen");
     let cfg = RunConfig {

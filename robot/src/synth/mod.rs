@@ -48,6 +48,21 @@ impl Default for SynthParams {
     }
 }
 
+impl SynthParams {
+    /// A corner shop, 14 m × 10 m with two aisles (seed 3): big enough for every kind of leg
+    /// (shelf sides, end caps, connections), small enough that a simulated tour takes seconds.
+    /// The tests and quick demos share it.
+    pub fn corner_shop() -> Self {
+        Self {
+            seed: 3,
+            aisles: 2,
+            width_m: 14.0,
+            height_m: 10.0,
+            ..Self::default()
+        }
+    }
+}
+
 /// A generated store: its map and what is really in it.
 #[derive(Debug, Clone)]
 pub struct SynthStore {
