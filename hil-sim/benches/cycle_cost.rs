@@ -61,6 +61,7 @@ fn main() {
             speed_mps: 0.5,
             robot_bin: None,
             control: Some(control),
+            camera: None,
         };
         match hil_sim::run::run(&cfg) {
             Ok(r) => println!(

@@ -82,6 +82,7 @@ fn main() {
             speed_mps: 0.5,
             robot_bin: None,
             control: None,
+            camera: None,
         };
         if let Err(e) = hil_sim::run::map_and_tour(&plan_cfg) {
             println!("{name:<24} skipped: {e:#}");

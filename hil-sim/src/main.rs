@@ -10,7 +10,7 @@ use hil_sim::fakes::pty::Pty;
 use hil_sim::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use hil_sim::fakes::runner::run;
 use hil_sim::fakes::utm30lx::Utm30lx;
-use hil_sim::run::{RunConfig, Transport};
+use hil_sim::run::{CameraConfig, RunConfig, Transport};
 use hil_sim::stock::{self, RestockParams, StockParams};
 use hil_sim::world::scene::RectRoom;
 use robot::plan::planner::PlanParams;
@@ -228,7 +228,7 @@ fn stock_store(a: StockArgs) -> Result<()> {
 }
 
 fn render_frame(a: RenderArgs) -> Result<()> {
-    use hil_sim::camera::{calibration, load_stocking, parse_size, CameraParams, CameraView};
+    use hil_sim::camera::{calibration, parse_size, CameraParams, CameraView};
     let nums: Vec<f64> = a
         .pose
         .split(',')
@@ -245,7 +245,7 @@ fn render_frame(a: RenderArgs) -> Result<()> {
         "--speed and --time must be numbers"
     );
     let map = shared::map_io::load_ros_map(&a.map)?;
-    let stocking = load_stocking(&a.stock)?;
+    let stocking = stock::load_stocking(&a.stock)?;
     let (catalog, dir) = shared::catalog::load_catalog(&a.catalog)?;
     let walls = Arc::new(hil_sim::world::store::WallMap::new(Arc::new(map.grid)));
     let assets = hil_sim::camera::SceneAssets::load(walls, &stocking, &catalog, &dir)?;
@@ -301,6 +301,18 @@ struct RunArgs {
     /// The robot binary for the pty transport (default: next to this one).
     #[arg(long)]
     robot_bin: Option<PathBuf>,
+    /// Simulate the camera on this stocking (`hil-sim stock`'s stock.json); needs --catalog.
+    #[arg(long, requires = "catalog")]
+    stock: Option<PathBuf>,
+    /// The catalog the stocking uses: its folder or its catalog.json; needs --stock.
+    #[arg(long, requires = "stock")]
+    catalog: Option<PathBuf>,
+    /// Camera image size, WIDTHxHEIGHT (65° horizontal field of view, the paper's mounting).
+    #[arg(long, requires = "stock")]
+    camera_size: Option<String>,
+    /// Camera frames per second (simulated time in-process, real time on the pty transport).
+    #[arg(long, requires = "stock")]
+    camera_rate: Option<f64>,
 }
 
 fn run_tour(a: RunArgs) -> Result<()> {
@@ -308,6 +320,26 @@ fn run_tour(a: RunArgs) -> Result<()> {
         a.carmen.is_none() || a.transport == Transport::Inproc,
         "--carmen needs --transport inproc"
     );
+    let camera = match (a.stock, a.catalog) {
+        (Some(stock), Some(catalog)) => {
+            let (width, height) = match &a.camera_size {
+                Some(s) => hil_sim::camera::parse_size(s).with_context(|| {
+                    format!("--camera-size {s:?}: expected WIDTHxHEIGHT, e.g. 640x480")
+                })?,
+                None => CameraConfig::DEFAULT_SIZE,
+            };
+            let cam = CameraConfig {
+                stock,
+                catalog,
+                width,
+                height,
+                rate_hz: a.camera_rate.unwrap_or(CameraConfig::DEFAULT_RATE_HZ),
+            };
+            cam.check()?;
+            Some(cam)
+        }
+        _ => None,
+    };
     let cfg = RunConfig {
         map: a.map,
         tour: a.tour,
@@ -321,6 +353,7 @@ fn run_tour(a: RunArgs) -> Result<()> {
         speed_mps: a.speed,
         robot_bin: a.robot_bin,
         control: None,
+        camera,
     };
     let r = hil_sim::run::run(&cfg)?;
     println!(
@@ -347,6 +380,9 @@ fn run_tour(a: RunArgs) -> Result<()> {
         r.loop_p99_ms,
         r.deadline_misses
     );
+    if cfg.camera.is_some() {
+        println!("camera: {} frames in the run log", r.camera_frames);
+    }
     println!("report: {}", cfg.out.join("report.json").display());
     Ok(())
 }

@@ -33,6 +33,7 @@ fn config(map: PathBuf, out: PathBuf, seed: u64) -> RunConfig {
         speed_mps: 0.5,
         robot_bin: None,
         control: None,
+        camera: None,
     }
 }
 

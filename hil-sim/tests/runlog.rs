@@ -61,6 +61,7 @@ fn an_inprocess_run_log_checks_exports_and_replays() {
         speed_mps: 0.5,
         robot_bin: None,
         control: None,
+        camera: None,
     };
     let report = run(&cfg).unwrap();
     let log = out.join("log");

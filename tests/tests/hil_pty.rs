@@ -30,6 +30,7 @@ fn robot_binary_drives_a_minute_over_ptys() {
         speed_mps: 0.5,
         robot_bin: None,
         control: None,
+        camera: None,
     };
     let r = run(&cfg).unwrap();
     eprintln!("{r:#?}");

@@ -36,6 +36,7 @@ fn offline_localization_of_a_simulated_run_tracks_the_truth() {
         speed_mps: 0.5,
         robot_bin: None,
         control: None,
+        camera: None,
     };
     run(&cfg).unwrap();
 

@@ -6,7 +6,7 @@ use image::imageops::{self, FilterType};
 use image::RgbImage;
 use shared::catalog::{Catalog, CatalogError};
 use shared::geometry::Point2;
-use shared::stock::{Facing, Span, Stocking, STOCK_FORMAT_VERSION};
+use shared::stock::{Facing, Span, Stocking};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -25,18 +25,6 @@ const MIN_FACE_TOP_M: f64 = 1.4;
 
 #[derive(Debug, thiserror::Error)]
 pub enum AssetError {
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path}: not a stocking: {source}")]
-    Json {
-        path: PathBuf,
-        source: serde_json::Error,
-    },
-    #[error("stocking version {got} is not supported (this build reads {STOCK_FORMAT_VERSION})")]
-    Version { got: u32 },
     #[error("shelf {shelf} side {side}: facing of {upc:?} is not in the catalog")]
     UnknownProduct {
         shelf: usize,
@@ -62,22 +50,6 @@ pub enum AssetError {
     NoTemplate { upc: String, index: usize },
     #[error(transparent)]
     Catalog(#[from] CatalogError),
-}
-
-/// Reads `stock.json`.
-pub fn load_stocking(path: &Path) -> Result<Stocking, AssetError> {
-    let text = std::fs::read_to_string(path).map_err(|source| AssetError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let s: Stocking = serde_json::from_str(&text).map_err(|source| AssetError::Json {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    if s.version != STOCK_FORMAT_VERSION {
-        return Err(AssetError::Version { got: s.version });
-    }
-    Ok(s)
 }
 
 /// One resolution of a template: row-major RGB.

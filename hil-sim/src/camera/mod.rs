@@ -6,7 +6,7 @@ pub mod assets;
 pub mod render;
 pub mod server;
 
-pub use assets::{load_stocking, AssetError, SceneAssets};
+pub use assets::{AssetError, SceneAssets};
 pub use render::{CameraParams, CameraSetupError, CameraView, SimCamera};
 pub use server::{CameraServer, ServerConfig};
 

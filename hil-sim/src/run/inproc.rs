@@ -4,7 +4,8 @@
 
 use super::host::{LidarHost, MotorHost};
 use super::score::Sample;
-use super::{build_world, score, step_people, time_limit_s, Report, RunConfig, Tracks};
+use super::{build_world, score, sim_camera, step_people, time_limit_s, Report, RunConfig, Tracks};
+use crate::camera::{CameraView, SimCamera};
 use crate::fakes::faults::Faults;
 use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use crate::fakes::runner::{FakeDevice, Injector};
@@ -19,9 +20,10 @@ use robot::laser::LaserScan;
 use robot::localize::carmen::CarmenWriter;
 use robot::runlog::header::{self, RunIdentity};
 use robot::runlog::{RunLogSink, RunLogWriter, WriterConfig};
+use shared::camera::CameraCalibration;
 use shared::geometry::Pose2;
 use shared::map::OccupancyGrid;
-use shared::runlog::EndReason;
+use shared::runlog::{CameraFrame, EndReason};
 use shared::tour::Tour;
 use std::io::BufWriter;
 use std::time::{Duration, Instant};
@@ -57,6 +59,15 @@ pub fn run(
     let base = Instant::now();
     let at = |ns: u64| base + Duration::from_nanos(ns);
     let (mut world, mut crowd, _) = build_world(cfg, grid, tour)?;
+    let mut camera = match &cfg.camera {
+        Some(c) => Some(FrameClock {
+            camera: sim_camera(c, &cfg.map, &world, cfg.seed)?,
+            period_ns: c.period_ns(),
+            next_ns: 0,
+            seq: 0,
+        }),
+        None => None,
+    };
 
     let mut lidar = Utm30lx::new(Box::new(world.scene()), at(0)).with_timer(0, at(0));
     let mut motor = RoboClaw::new(RoboClawModel::default(), at(0));
@@ -81,7 +92,12 @@ pub fn run(
     let log_dir = cfg.out.join("log");
     let writer = RunLogWriter::create(
         &log_dir,
-        run_header(cfg, tour, controller.config())?,
+        run_header(
+            cfg,
+            tour,
+            controller.config(),
+            camera.as_ref().map(|c| *c.camera.calibration()),
+        )?,
         WriterConfig::default(),
     )
     .with_context(|| format!("cannot start the run log in {}", log_dir.display()))?;
@@ -115,6 +131,11 @@ pub fn run(
         if world.collisions() > collisions_seen {
             collisions_seen = world.collisions();
             tracks.collisions.push(world.robot_pose().position());
+        }
+        if let Some(cam) = camera.as_mut() {
+            if let Some(frame) = cam.due(t, &world, crowd.people())? {
+                runlog.frame(frame);
+            }
         }
         lidar.set_scene(Box::new(world.scene()));
         if lidar_host.poll(&mut lidar, now, &mut lidar_inj, &mut scan) {
@@ -214,12 +235,48 @@ pub fn run(
     Ok((report, tracks, world.boxes().to_vec()))
 }
 
+/// The simulated camera on the simulated clock: a frame from the true pose each period.
+struct FrameClock {
+    camera: SimCamera,
+    period_ns: u64,
+    next_ns: u64,
+    seq: u64,
+}
+
+impl FrameClock {
+    /// The frame due at simulated time `t_ns`, if one is.
+    fn due(
+        &mut self,
+        t_ns: u64,
+        world: &crate::world::store::World,
+        people: &[crate::world::people::Person],
+    ) -> Result<Option<CameraFrame>> {
+        if t_ns < self.next_ns {
+            return Ok(None);
+        }
+        self.next_ns += self.period_ns;
+        let f = self
+            .camera
+            .frame(&CameraView::of_world(world, people), t_ns, self.seq)
+            .context("cannot encode a camera frame")?;
+        self.seq += 1;
+        Ok(Some(CameraFrame {
+            stamp_ns: f.stamp_ns,
+            seq: f.seq,
+            width: f.width,
+            height: f.height,
+            jpeg: f.jpeg,
+        }))
+    }
+}
+
 /// The run log's header for a simulated run: the robot's identity as `sim`, the run named by
-/// its seed, the clock starting at 0.
+/// its seed, the clock starting at 0, the simulated camera's calibration when there is one.
 fn run_header(
     cfg: &RunConfig,
     tour: &Tour,
     config: &ControlConfig,
+    camera: Option<CameraCalibration>,
 ) -> Result<shared::runlog::Header> {
     let map = shared::map_io::load_ros_map(&cfg.map)?;
     let id = RunIdentity {
@@ -240,6 +297,6 @@ fn run_header(
         tour,
         cfg.seed,
         0,
-        header::default_camera(),
+        camera.unwrap_or_else(header::default_camera),
     )?)
 }

@@ -52,6 +52,96 @@ pub struct RunConfig {
     /// Control settings for the in-process transport (default: the robot's); benchmarks use it
     /// to pin the particle count.
     pub control: Option<robot::control::step::ControlConfig>,
+    /// The simulated camera; without it the run has no frames.
+    pub camera: Option<CameraConfig>,
+}
+
+/// The simulated camera of a run: what the shelves hold, the product pictures, and the image
+/// size and frame rate (`--stock`, `--catalog`, `--camera-size`, `--camera-rate`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraConfig {
+    pub stock: PathBuf,
+    /// The catalog's folder or its `catalog.json`.
+    pub catalog: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub rate_hz: f64,
+}
+
+impl CameraConfig {
+    /// Small enough to render in real time on the pty transport.
+    pub const DEFAULT_SIZE: (u32, u32) = (640, 480);
+    pub const DEFAULT_RATE_HZ: f64 = 5.0;
+
+    /// Refuses a size or rate the renderer or the camera link would refuse later, mid-run.
+    pub fn check(&self) -> Result<()> {
+        anyhow::ensure!(
+            (1..=8192).contains(&self.width) && (1..=8192).contains(&self.height),
+            "camera size {}x{} is outside 1x1..8192x8192",
+            self.width,
+            self.height
+        );
+        anyhow::ensure!(
+            self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 120.0,
+            "camera rate {} Hz is outside (0, 120]",
+            self.rate_hz
+        );
+        Ok(())
+    }
+
+    /// Time between frames on the run's clock.
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.rate_hz).round() as u64
+    }
+}
+
+/// The run's camera in `world`'s store: its walls, the stocking (which must be of this map)
+/// and the catalog's templates; noise and drift seeded from the run's seed.
+pub fn sim_camera(
+    cam: &CameraConfig,
+    map: &Path,
+    world: &World,
+    seed: u64,
+) -> Result<crate::camera::SimCamera> {
+    let stocking = crate::stock::load_stocking(&cam.stock)?;
+    let map_name = map
+        .file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    anyhow::ensure!(
+        stocking.map == map_name,
+        "{} was stocked for map {:?}, not {:?}",
+        cam.stock.display(),
+        stocking.map,
+        map_name
+    );
+    let (catalog, dir) = shared::catalog::load_catalog(&cam.catalog)
+        .with_context(|| format!("cannot load the catalog {}", cam.catalog.display()))?;
+    let assets = crate::camera::SceneAssets::load(
+        std::sync::Arc::clone(world.walls()),
+        &stocking,
+        &catalog,
+        &dir,
+    )
+    .with_context(|| format!("cannot prepare the shelves of {}", cam.stock.display()))?;
+    let params = crate::camera::CameraParams {
+        seed,
+        ..crate::camera::CameraParams::default()
+    };
+    Ok(crate::camera::SimCamera::new(
+        crate::camera::calibration(cam.width, cam.height),
+        std::sync::Arc::new(assets),
+        params,
+    )?)
+}
+
+/// Camera frames in a finished run log.
+pub fn count_frames(log: &Path) -> Result<u64> {
+    let reader = robot::runlog::RunReader::open(log)
+        .with_context(|| format!("cannot read the run log {}", log.display()))?;
+    Ok(reader
+        .filter(|r| matches!(r, shared::runlog::Record::CameraFrame(_)))
+        .count() as u64)
 }
 
 /// `report.json`.
@@ -83,6 +173,8 @@ pub struct Report {
     pub deadline_misses: u64,
     pub cycles: u64,
     pub obstacle_stops: u64,
+    /// Camera frames the run log holds (0 without a camera).
+    pub camera_frames: u64,
 }
 
 /// The ground truth and the robot's view of one run, for the report and the picture.
@@ -143,11 +235,17 @@ pub fn run(cfg: &RunConfig) -> Result<Report> {
         std::fs::remove_dir_all(&log)
             .with_context(|| format!("cannot replace the previous run log {}", log.display()))?;
     }
+    if let Some(cam) = &cfg.camera {
+        cam.check()?;
+    }
     let (grid, tour) = map_and_tour(cfg)?;
-    let (report, tracks, boxes) = match cfg.transport {
+    let (mut report, tracks, boxes) = match cfg.transport {
         Transport::Inproc => inproc::run(cfg, &grid, &tour)?,
         Transport::Pty => pty::run(cfg, &grid, &tour)?,
     };
+    if cfg.camera.is_some() {
+        report.camera_frames = count_frames(&log)?;
+    }
     let path = cfg.out.join("report.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -289,5 +387,6 @@ pub fn score(cfg: &RunConfig, tour: &Tour, tracks: &Tracks, samples: &[score::Sa
         deadline_misses: 0,
         cycles: 0,
         obstacle_stops: 0,
+        camera_frames: 0,
     }
 }

@@ -3,7 +3,8 @@
 //! robot's `poses.tsv` and this side's ground truth share CLOCK_MONOTONIC, so they pair up.
 
 use super::score::{truth_at, Sample};
-use super::{build_world, score, step_people, time_limit_s, Report, RunConfig, Tracks};
+use super::{build_world, score, sim_camera, step_people, time_limit_s, Report, RunConfig, Tracks};
+use crate::camera::{CameraServer, CameraView, ServerConfig};
 use crate::fakes::faults::Faults;
 use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
 use crate::fakes::runner::spawn;
@@ -73,9 +74,32 @@ pub fn run(
     let (lidar_link, motor_link) = (dev.join("lidar"), dev.join("motor"));
     let lidar_fake = spawn(Arc::clone(&lidar), &lidar_link, Faults::default(), cfg.seed)?;
     let motor_fake = spawn(Arc::clone(&motor), &motor_link, Faults::default(), cfg.seed)?;
+    // The camera renders from the latest true state the world loop below publishes.
+    let view = Arc::new(Mutex::new(CameraView::of_world(&world, crowd.people())));
+    let camera = match &cfg.camera {
+        Some(c) => {
+            let path = dev.join("camera.sock");
+            let published = Arc::clone(&view);
+            let server = CameraServer::spawn(
+                &ServerConfig {
+                    path: path.clone(),
+                    rate_hz: c.rate_hz,
+                },
+                sim_camera(c, &cfg.map, &world, cfg.seed)?,
+                // A poisoned lock only means the world loop died; its last view is still whole.
+                move || match published.lock() {
+                    Ok(v) => v.clone(),
+                    Err(e) => e.into_inner().clone(),
+                },
+            )?;
+            Some((server, path, c.rate_hz))
+        }
+        None => None,
+    };
 
     let limit = time_limit_s(cfg, tour);
-    let mut child = Command::new(&robot_bin)
+    let mut command = Command::new(&robot_bin);
+    command
         .arg("drive")
         .arg(&cfg.map)
         .arg("--tour")
@@ -93,7 +117,15 @@ pub fn run(
         .arg("--max-duration")
         .arg(format!("{limit:.1}"))
         .arg("--speed")
-        .arg(cfg.speed_mps.to_string())
+        .arg(cfg.speed_mps.to_string());
+    if let Some((_, path, rate_hz)) = &camera {
+        command
+            .arg("--camera")
+            .arg(format!("sim:{}", path.display()))
+            .arg("--camera-rate")
+            .arg(rate_hz.to_string());
+    }
+    let mut child = command
         .stdin(Stdio::null())
         .spawn()
         .with_context(|| format!("cannot start {}", robot_bin.display()))?;
@@ -127,6 +159,9 @@ pub fn run(
         world.step(dt, pps)?;
         step_people(&mut world, &mut crowd, dt, &mut people);
         lock(&lidar)?.set_scene(Box::new(world.scene()));
+        if camera.is_some() {
+            *lock(&view)? = CameraView::of_world(&world, crowd.people());
+        }
         if world.collisions() > collisions_seen {
             collisions_seen = world.collisions();
             tracks.collisions.push(world.robot_pose().position());
@@ -140,6 +175,9 @@ pub fn run(
             }
         }
     };
+    if let Some((server, _, _)) = camera {
+        server.stop();
+    }
     lidar_fake.stop()?;
     motor_fake.stop()?;
     match status {
