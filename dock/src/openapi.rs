@@ -4,7 +4,7 @@ use axum::Json;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use crate::api::views;
+use crate::api::{frames, views};
 use crate::upload::routes;
 
 struct BearerAuth;
@@ -26,6 +26,7 @@ impl Modify for BearerAuth {
     paths(
         routes::create, routes::status, routes::offset, routes::append,
         views::robots, views::runs, views::run_segments, views::segments, views::jobs, views::job,
+        frames::run_frames, frames::frame_image,
     ),
     modifiers(&BearerAuth),
     tags((name = "uploads", description = "Resumable segment upload (docs/upload-protocol.md)"),

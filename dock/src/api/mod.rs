@@ -1,6 +1,8 @@
-//! The dock's HTTP API: the upload protocol and JSON views of robots, runs, segments and jobs.
+//! The dock's HTTP API: the upload protocol and JSON views of robots, runs, segments, frames and
+//! jobs.
 
 pub mod error;
+pub mod frames;
 pub mod views;
 
 use std::collections::HashMap;
@@ -100,6 +102,8 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/v1/robots", get(views::robots))
         .route("/api/v1/runs", get(views::runs))
         .route("/api/v1/runs/{id}/segments", get(views::run_segments))
+        .route("/api/v1/runs/{id}/frames", get(frames::run_frames))
+        .route("/api/v1/frames/{id}/image", get(frames::frame_image))
         .route("/api/v1/segments", get(views::segments))
         .route("/api/v1/jobs", get(views::jobs))
         .route("/api/v1/jobs/{id}", get(views::job))

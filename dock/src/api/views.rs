@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::error::ApiError;
+use super::frames::parse_id;
 use super::AppState;
 use crate::auth::{self, RobotInfo};
 
@@ -122,11 +123,12 @@ pub async fn segments(State(s): State<Arc<AppState>>) -> Result<Json<Vec<Segment
 
 #[utoipa::path(get, path = "/api/v1/runs/{id}/segments", tag = "views",
     params(("id" = i64, Path, description = "Run id")),
-    responses((status = 200, body = Vec<SegmentInfo>), (status = 404, body = shared::upload::ErrorBody)))]
+    responses((status = 200, body = Vec<SegmentInfo>), (status = 400, body = shared::upload::ErrorBody), (status = 404, body = shared::upload::ErrorBody)))]
 pub async fn run_segments(
     State(s): State<Arc<AppState>>,
-    Path(id): Path<i64>,
+    Path(raw): Path<String>,
 ) -> Result<Json<Vec<SegmentInfo>>, ApiError> {
+    let id = parse_id(&raw, "run")?;
     Ok(Json(
         s.db.call(move |c| {
             let exists: Option<i64> = c
@@ -177,11 +179,12 @@ pub async fn jobs(
 
 #[utoipa::path(get, path = "/api/v1/jobs/{id}", tag = "views",
     params(("id" = i64, Path, description = "Job id")),
-    responses((status = 200, body = JobInfo), (status = 404, body = shared::upload::ErrorBody)))]
+    responses((status = 200, body = JobInfo), (status = 400, body = shared::upload::ErrorBody), (status = 404, body = shared::upload::ErrorBody)))]
 pub async fn job(
     State(s): State<Arc<AppState>>,
-    Path(id): Path<i64>,
+    Path(raw): Path<String>,
 ) -> Result<Json<JobInfo>, ApiError> {
+    let id = parse_id(&raw, "job")?;
     Ok(Json(
         s.db.call(move |c| {
             c.query_row(
