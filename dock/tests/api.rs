@@ -256,3 +256,38 @@ fn the_openapi_description_documents_the_frame_views() {
         );
     }
 }
+
+#[test]
+fn the_post_drive_upload_sends_a_run_and_keeps_it_when_the_dock_is_away() {
+    let data = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let token = add_robot(data.path(), "r1");
+    let paths = vec![
+        write_segment(logs.path(), "run-d", "seg-0000", 70_000, 1),
+        write_segment(logs.path(), "run-d", "seg-0001", 30_000, 2),
+    ];
+    // No dock listening: both fail, both stay.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut away = robot::upload::UploaderConfig::new(&format!("http://127.0.0.1:{port}"), &token);
+    away.retry.max_attempts = 2;
+    away.retry.initial = Duration::from_millis(1);
+    assert_eq!(robot::cmd::upload::send(away, &paths, false).unwrap(), 2);
+    assert!(paths.iter().all(|p| p.exists()));
+    // The next attempt, with the dock up, stores them and removes the local copies.
+    let dock = TestDock::start(config(data.path()), Registry::new());
+    let up = robot::upload::UploaderConfig::new(&dock.url(), &token);
+    assert_eq!(robot::cmd::upload::send(up, &paths, false).unwrap(), 0);
+    assert!(paths.iter().all(|p| !p.exists()));
+    dock.stop();
+    assert_eq!(
+        count(
+            data.path(),
+            "SELECT COUNT(*) FROM segments s JOIN runs r ON r.id = s.run_id WHERE r.name = 'run-d'"
+        ),
+        2
+    );
+}

@@ -11,6 +11,7 @@ use crate::devices::roboclaw::{MotorConfig, RoboClaw};
 use crate::devices::scip2::{LidarConfig, Utm30lx};
 use crate::runlog::header::{self, RunIdentity};
 use crate::runlog::{RunLogSink, RunLogWriter, WriterConfig, WriterReport};
+use crate::upload::{find_segments, UploaderConfig};
 use anyhow::{Context, Result};
 use shared::map_io::RosMap;
 use shared::runlog::{CameraFrame, EndReason, Header};
@@ -62,6 +63,13 @@ pub struct Args {
     /// Frames per second taken from the camera.
     #[arg(long, default_value_t = 10.0)]
     pub camera_rate: f64,
+    /// A dock to upload the run's segments to once the run log is finished (as `robot upload`
+    /// would); if it cannot be reached the segments stay for the next `robot upload`.
+    #[arg(long, requires = "token")]
+    pub dock: Option<String>,
+    /// This robot's token at `--dock`.
+    #[arg(long, requires = "dock")]
+    pub token: Option<String>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -170,7 +178,32 @@ pub fn run(args: Args) -> Result<()> {
         timing.quantile_ms(0.99),
         timing.misses()
     );
+    if let (Some(dock), Some(token)) = (&args.dock, &args.token) {
+        upload_run(dock, token, &log_dir);
+    }
     Ok(())
+}
+
+/// Sends the finished run's segments to the dock. A failure is reported, not returned: the tour
+/// itself went fine, and whatever was not uploaded stays for the next `robot upload`.
+fn upload_run(dock: &str, token: &str, log_dir: &std::path::Path) {
+    let result = find_segments(&[log_dir.to_path_buf()])
+        .map_err(anyhow::Error::from)
+        .and_then(|paths| {
+            let n = paths.len();
+            super::upload::send(UploaderConfig::new(dock, token), &paths, false).map(|f| (f, n))
+        });
+    match result {
+        Ok((0, n)) => eprintln!("robot drive: {n} segments uploaded to {dock}"),
+        Ok((failed, n)) => eprintln!(
+            "robot drive: {failed} of {n} segments not uploaded to {dock}; they stay in {} for `robot upload`",
+            log_dir.display()
+        ),
+        Err(e) => eprintln!(
+            "robot drive: upload to {dock} failed: {e:#}; the segments stay in {} for `robot upload`",
+            log_dir.display()
+        ),
+    }
 }
 
 /// Frames waiting for the control loop to hand them to the run log; more than this and the

@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use crate::upload::{find_segments, Segment, Uploader, UploaderConfig};
+use crate::upload::{find_segments, upload_segments, Uploader, UploaderConfig};
 
 /// Command-line arguments.
 #[derive(clap::Args, Debug)]
@@ -33,29 +33,39 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     let mut config = UploaderConfig::new(&a.dock, &a.token);
     config.chunk_bytes = a.chunk_kib.max(1) * 1024;
+    let failed = send(config, &paths, a.keep)?;
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} segments not uploaded", paths.len());
+    }
+    Ok(())
+}
+
+/// Uploads `paths`, printing progress and each receipt; returns how many failed (those stay
+/// on disk for the next attempt). `robot drive --dock` sends its run through this too.
+pub fn send(config: UploaderConfig, paths: &[PathBuf], keep: bool) -> anyhow::Result<usize> {
     let mut uploader = Uploader::new(config);
-    let mut failed = 0;
-    for path in &paths {
-        let segment = Segment::describe(path)?;
+    let mut last: Option<(String, u64)> = None;
+    let outcomes = upload_segments(&mut uploader, paths, keep, &mut |segment, p| {
+        let pct = (p.offset * 100).checked_div(p.size).unwrap_or(100);
         let label = format!("{}/{}", segment.run_id, segment.segment_id);
-        let mut last_pct = None;
-        let result = uploader.upload_and_remove(&segment, a.keep, &mut |p| {
-            let pct = (p.offset * 100).checked_div(p.size).unwrap_or(100);
-            if last_pct != Some(pct) {
-                last_pct = Some(pct);
-                eprint!("\r{label}: {pct:3}% of {} bytes", p.size);
-                let _ = std::io::stderr().flush();
-            }
-        });
-        eprintln!();
-        match result {
+        if last.as_ref() != Some(&(label.clone(), pct)) {
+            eprint!("\r{label}: {pct:3}% of {} bytes", p.size);
+            let _ = std::io::stderr().flush();
+            last = Some((label, pct));
+        }
+    })?;
+    eprintln!();
+    let mut failed = 0;
+    for o in &outcomes {
+        let label = o.label();
+        match &o.result {
             Ok(r) => println!(
                 "{label}: stored durably={} size={} sha256={} at {} ms{}",
                 r.stored_durably,
                 r.size,
                 r.sha256,
                 r.stored_at_ms,
-                if a.keep {
+                if keep {
                     " (kept)"
                 } else {
                     " (local copy deleted)"
@@ -67,8 +77,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
         }
     }
-    if failed > 0 {
-        anyhow::bail!("{failed} of {} segments not uploaded", paths.len());
-    }
-    Ok(())
+    Ok(failed)
 }
