@@ -299,6 +299,7 @@ mod tests {
             upc: upc_after.map(str::to_string),
             confidence: 1.0,
             department: String::new(),
+            evidence: Vec::new(),
         }
     }
 

@@ -2,7 +2,7 @@
 //! camera ray through the pixel meets the shelf face where the laser scan synced to the frame
 //! saw it, and the robot pose takes the point to the map.
 
-use crate::result::SoftLabel;
+use crate::result::{Evidence, SoftLabel};
 use crate::side::ShelfSide;
 use shared::camera::CameraCalibration;
 use shared::geometry::{Point2, Pose2};
@@ -62,6 +62,8 @@ pub struct ProjectedDetection {
     pub height_m: f64,
     pub labels: Vec<SoftLabel>,
     pub score: f64,
+    /// Where the sighting came from; the caller knows the frame, the projection does not.
+    pub evidence: Option<Evidence>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -171,6 +173,7 @@ pub fn project_detection(
             height_m: z,
             labels,
             score: det.score,
+            evidence: None,
         }),
         Some((_, d)) => Err(ProjectError::NoSide { distance_m: d }),
         None => Err(ProjectError::NoSide {

@@ -18,6 +18,19 @@ pub struct SoftLabel {
     pub prob: f64,
 }
 
+/// One sighting behind a virtual object: which frame saw it where, so a viewer can show the
+/// photographs a label rests on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Evidence {
+    /// The dock's frame id.
+    pub frame_id: i64,
+    /// Bounding box in the frame, pixels: left, top, width, height.
+    pub bbox_px: [f32; 4],
+    /// Most likely class of this sighting alone.
+    pub upc: String,
+    pub score: f64,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SemanticMap {
     pub version: u32,
@@ -67,6 +80,9 @@ pub struct MapObject {
     pub upc: Option<String>,
     pub confidence: f64,
     pub department: String,
+    /// The strongest sightings, best first (at most [`crate::virtual_map::MAX_EVIDENCE`]).
+    #[serde(default)]
+    pub evidence: Vec<Evidence>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -153,6 +169,7 @@ pub fn build_semantic_map(
                 upc: a.upc.clone(),
                 confidence: a.confidence,
                 department: a.department.clone(),
+                evidence: o.evidence.clone(),
             });
         }
     }

@@ -502,6 +502,7 @@ mod tests {
                     height_m: 0.5,
                     labels,
                     score: 1.0,
+                    evidence: None,
                 };
                 map.add(&det, cat).unwrap();
                 k += 1;
@@ -581,6 +582,7 @@ mod tests {
                 height_m: 0.5,
                 labels: wrong(k),
                 score: 50.0,
+                evidence: None,
             };
             map.add(&det, &cat).unwrap();
         }

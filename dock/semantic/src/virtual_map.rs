@@ -3,7 +3,7 @@
 //! likely class.
 
 use crate::project::{normalise_labels, ProjectedDetection};
-use crate::result::SoftLabel;
+use crate::result::{Evidence, SoftLabel};
 use crate::side::ShelfSide;
 use shared::catalog::Catalog;
 
@@ -37,7 +37,13 @@ pub struct VirtualObject {
     /// Sum of the merged sightings' scores.
     pub weight: f64,
     pub sightings: usize,
+    /// The strongest sightings, best first.
+    pub evidence: Vec<Evidence>,
 }
+
+/// Sightings kept per object: enough photographs to judge a label by, bounded so a product
+/// seen in every frame of a slow pass does not grow the result.
+pub const MAX_EVIDENCE: usize = 4;
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum VirtualMapError {
@@ -129,6 +135,7 @@ impl VirtualMap {
                 o.labels = accumulate(&o.labels, o.weight, &labels, w);
                 o.weight = total;
                 o.sightings += 1;
+                keep_evidence(&mut o.evidence, det.evidence.as_ref());
                 resize(o, catalog)?;
                 // Averaging moved it a little: keep the side ordered.
                 let mut k = k;
@@ -151,7 +158,9 @@ impl VirtualMap {
                     labels,
                     weight: w,
                     sightings: 1,
+                    evidence: Vec::new(),
                 };
+                keep_evidence(&mut o.evidence, det.evidence.as_ref());
                 resize(&mut o, catalog)?;
                 let k = list.partition_point(|x| x.along_m <= o.along_m);
                 list.insert(k, o);
@@ -159,6 +168,16 @@ impl VirtualMap {
             }
         };
         Ok(index)
+    }
+}
+
+/// Inserts a sighting by score, dropping the weakest beyond [`MAX_EVIDENCE`].
+fn keep_evidence(list: &mut Vec<Evidence>, e: Option<&Evidence>) {
+    let Some(e) = e else { return };
+    let k = list.partition_point(|x| x.score >= e.score);
+    if k < MAX_EVIDENCE {
+        list.insert(k, e.clone());
+        list.truncate(MAX_EVIDENCE);
     }
 }
 
@@ -255,7 +274,27 @@ pub(crate) mod tests {
                 })
                 .collect(),
             score,
+            evidence: Some(Evidence {
+                frame_id: (score * 1000.0) as i64,
+                bbox_px: [0.0, 0.0, 10.0, 10.0],
+                upc: labels.first().map_or(String::new(), |l| l.0.to_string()),
+                score,
+            }),
         }
+    }
+
+    #[test]
+    fn an_object_keeps_its_strongest_sightings_best_first() {
+        let cat = catalog(&[("a", &["x"], 0.10)]);
+        let mut m = VirtualMap::new(sides(1), VirtualMapConfig::default());
+        for score in [0.5, 2.0, 1.0, 3.0, 0.25, 1.5] {
+            m.add(&det(0, 1.0, 0.4, &[("a", 1.0)], score), &cat)
+                .unwrap();
+        }
+        let o = &m.objects_on(0)[0];
+        assert_eq!(o.sightings, 6);
+        let kept: Vec<i64> = o.evidence.iter().map(|e| e.frame_id).collect();
+        assert_eq!(kept, vec![3000, 2000, 1500, 1000]);
     }
 
     fn sides(n: usize) -> Vec<ShelfSide> {

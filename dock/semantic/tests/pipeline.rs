@@ -140,6 +140,7 @@ fn segmentation_repairs_look_alike_confusions_and_the_figures_show_it() {
                     height_m: 0.5 + rng.random_range(-0.01..0.01),
                     labels,
                     score: rng.random_range(0.5..2.0),
+                    evidence: None,
                 };
                 map.add(&det, &cat).unwrap();
             }
