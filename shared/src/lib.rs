@@ -11,6 +11,7 @@ extern crate std;
 pub mod camera;
 pub mod camera_link;
 pub mod catalog;
+pub mod font;
 pub mod geometry;
 pub mod map;
 #[cfg(feature = "std")]
