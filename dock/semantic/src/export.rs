@@ -55,7 +55,7 @@ pub fn sections_csv(map: &SemanticMap) -> String {
 }
 
 /// Quoted when it holds a separator, a quote or a line break; quotes doubled.
-fn csv_field(s: &str) -> String {
+pub(crate) fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n', '\r']) {
         format!("\"{}\"", s.replace('"', "\"\""))
     } else {

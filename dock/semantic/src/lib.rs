@@ -2,6 +2,7 @@
 //! virtual map of soft-labelled objects, segmented into departments, evaluated against a stocked
 //! store's ground truth, drawn and exported.
 
+pub mod changes;
 pub mod eval;
 pub mod export;
 pub mod font;

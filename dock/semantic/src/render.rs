@@ -54,7 +54,7 @@ pub fn department_color(index: usize) -> Rgb<u8> {
 
 /// Colour index per department id: its place in the map's department list, then the order the
 /// sections name unknown ones.
-fn color_indices(map: &SemanticMap) -> BTreeMap<String, usize> {
+pub fn color_indices(map: &SemanticMap) -> BTreeMap<String, usize> {
     let mut out: BTreeMap<String, usize> = map
         .departments
         .iter()
