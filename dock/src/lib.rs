@@ -10,3 +10,4 @@ pub mod jobs;
 pub mod openapi;
 pub mod server;
 pub mod upload;
+pub mod web;

@@ -108,5 +108,7 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/v1/jobs", get(views::jobs))
         .route("/api/v1/jobs/{id}", get(views::job))
         .route("/api/v1/openapi.json", get(crate::openapi::serve))
+        // C4 (viewer): the web viewer's pages, images and changes.
+        .merge(crate::web::routes())
         .with_state(state)
 }
