@@ -28,7 +28,13 @@ const WAIT: Duration = Duration::from_secs(20);
 
 fn find_chromium() -> PathBuf {
     if let Some(p) = std::env::var_os("CHROMIUM") {
-        return PathBuf::from(p);
+        let p = PathBuf::from(p);
+        assert!(
+            p.is_file(),
+            "CHROMIUM={} is not a file: run .ci/test-deps to install Debian's chromium",
+            p.display()
+        );
+        return p;
     }
     let path = std::env::var_os("PATH").unwrap_or_default();
     for dir in std::env::split_paths(&path) {
@@ -218,6 +224,20 @@ impl Page<'_> {
     }
 }
 
+impl Page<'_> {
+    /// Presses the left button at `from`, moves in steps to `to` and releases there.
+    fn drag(&mut self, from: (f64, f64), to: (f64, f64)) {
+        let ev = |kind: &str, (x, y): (f64, f64)| json!({"type": kind, "x": x, "y": y, "button": "left", "buttons": 1, "clickCount": 1});
+        self.call("Input.dispatchMouseEvent", ev("mousePressed", from));
+        for k in 1..=5 {
+            let t = f64::from(k) / 5.0;
+            let p = (from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t);
+            self.call("Input.dispatchMouseEvent", ev("mouseMoved", p));
+        }
+        self.call("Input.dispatchMouseEvent", ev("mouseReleased", to));
+    }
+}
+
 /// Standard base64 (the screenshot's encoding).
 fn base64_decode(s: &str) -> Vec<u8> {
     let value = |c: u8| match c {
@@ -364,6 +384,22 @@ fn the_viewer_works_in_headless_chromium() {
     page.wait_for("zoom", &format!("{width} < {before} * 0.9"));
     page.click("#zoom-reset");
     page.wait_for("reset", &format!("Math.abs({width} - {before}) < 1e-6"));
+    // The wheel zooms about the pointer; a drag pans without selecting anything.
+    page.call(
+        "Input.dispatchMouseEvent",
+        json!({"type": "mouseWheel", "x": 500, "y": 450, "deltaX": 0, "deltaY": -120}),
+    );
+    page.wait_for("wheel zoom", &format!("{width} < {before} * 0.9"));
+    page.click("#zoom-reset");
+    let x = "document.getElementById('map').viewBox.baseVal.x";
+    let x0 = page.eval(x).as_f64().unwrap();
+    page.drag((500.0, 450.0), (650.0, 450.0));
+    page.wait_for("pan", &format!("{x} < {x0} - 0.5"));
+    assert_eq!(
+        page.eval("document.querySelector('#panel').dataset.section"),
+        json!(k.to_string()),
+        "a drag must not change the selected section"
+    );
 
     // The changes since the first run are listed.
     assert_eq!(
