@@ -475,7 +475,8 @@ fn a_robot_that_stops_reading_does_not_stall_the_server() {
     let _silent = std::os::unix::net::UnixStream::connect(&path).unwrap();
     std::thread::sleep(Duration::from_millis(1500));
     let t = std::time::Instant::now();
+    // A stalled writer would block stop() for good; the bound only tells that apart from slow.
     server.stop();
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
     assert!(!path.exists(), "the socket file is removed");
 }

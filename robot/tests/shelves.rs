@@ -6,7 +6,7 @@ use robot::plan::shelves::{extract_shelves, Shelf, ShelfParams};
 use shared::geometry::{Point2, Pose2};
 use shared::map::{Cell, OccupancyGrid};
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 mod common;
 use common::{area, iou, overlap};
@@ -434,9 +434,10 @@ fn shared_map(dir: &str, yaml: &str) -> OccupancyGrid {
 }
 
 #[test]
-fn shared_maps_run_fast_and_find_their_shelving() {
+fn shared_maps_find_their_shelving() {
     // (map, yaml, fewest shelves expected): the rack rows, bookcases and box stacks seen on the
-    // overlays; maps without shelving must merely run.
+    // overlays; maps without shelving must merely run. The time is printed, not asserted: a
+    // loaded CI machine is no benchmark (the planner's bench measures it).
     let maps = [
         ("nav2_warehouse", "warehouse.yaml", 12),
         ("svl_warehouse", "warehouse.yaml", 10),
@@ -466,7 +467,6 @@ fn shared_maps_run_fast_and_find_their_shelving() {
             totals[0],
             totals[1]
         );
-        assert!(dt < Duration::from_secs(2), "{dir} took {dt:?}");
         assert!(
             shelves.len() >= at_least,
             "{dir}: {} shelves",
