@@ -3,6 +3,7 @@
 
 pub mod camera;
 pub mod catalog;
+pub mod demo;
 pub mod fakes;
 pub mod render;
 pub mod run;

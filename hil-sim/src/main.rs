@@ -45,6 +45,8 @@ enum Command {
     Stock(StockArgs),
     /// Render what the simulated camera sees from one robot pose.
     Render(RenderArgs),
+    /// The whole product in one command: store, plan, dock, HIL run, upload, processing, figures.
+    Demo(hil_sim::demo::DemoArgs),
 }
 
 #[derive(clap::Args)]
@@ -407,6 +409,10 @@ fn main() -> Result<()> {
         Command::Catalog(a) => make_catalog(a),
         Command::Stock(a) => stock_store(a),
         Command::Render(a) => render_frame(a),
+        Command::Demo(a) => {
+            hil_sim::demo::run(&hil_sim::demo::DemoConfig::from_args(&a)?)?;
+            Ok(())
+        }
         Command::Lidar(a) => run_fake(Fake::Lidar, &a),
         Command::Motor(a) => run_fake(Fake::Motor, &a),
     }

@@ -144,6 +144,19 @@ pub fn count_frames(log: &Path) -> Result<u64> {
         .count() as u64)
 }
 
+/// Camera frames that reached the run log, from `robot drive`'s `summary.json`: those captured
+/// less those dropped before the log and by it.
+pub fn logged_frames(summary: &Path) -> Result<u64> {
+    let text = std::fs::read_to_string(summary)
+        .with_context(|| format!("cannot read {}", summary.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not JSON", summary.display()))?;
+    let n = |k: &str| v.get(k).and_then(serde_json::Value::as_u64).unwrap_or(0);
+    Ok(n("camera_frames")
+        .saturating_sub(n("camera_frames_dropped"))
+        .saturating_sub(n("log_frames_dropped")))
+}
+
 /// `report.json`.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct Report {
@@ -223,9 +236,29 @@ pub fn plan(grid: &OccupancyGrid, map_path: &Path) -> Result<Tour> {
     Ok(planner.plan_mode(SegmentMode::Contour, dock.pose)?.tour)
 }
 
+/// Where the robot binary uploads its finished run (`robot drive --dock --token`), and the
+/// names it puts in the run log's header so the dock files the run under that store.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotUpload {
+    pub dock_url: String,
+    pub token: String,
+    pub robot_id: String,
+    pub store_id: String,
+}
+
 /// Runs one tour with the configured transport and writes `report.json`, `trajectory.png` and
 /// the true and estimated tracks (`truth.tsv`, `estimate.tsv`).
 pub fn run(cfg: &RunConfig) -> Result<Report> {
+    run_uploading(cfg, None)
+}
+
+/// [`run`], the robot uploading its run log to a dock at the end (pty transport only: only the
+/// real binary has the uploader).
+pub fn run_uploading(cfg: &RunConfig, upload: Option<&RobotUpload>) -> Result<Report> {
+    anyhow::ensure!(
+        upload.is_none() || cfg.transport == Transport::Pty,
+        "uploading to a dock needs the pty transport"
+    );
     std::fs::create_dir_all(&cfg.out)
         .with_context(|| format!("cannot create {}", cfg.out.display()))?;
     // A run replaces the previous one in its output folder, run log included (the run log
@@ -241,10 +274,14 @@ pub fn run(cfg: &RunConfig) -> Result<Report> {
     let (grid, tour) = map_and_tour(cfg)?;
     let (mut report, tracks, boxes) = match cfg.transport {
         Transport::Inproc => inproc::run(cfg, &grid, &tour)?,
-        Transport::Pty => pty::run(cfg, &grid, &tour)?,
+        Transport::Pty => pty::run(cfg, &grid, &tour, upload)?,
     };
     if cfg.camera.is_some() {
-        report.camera_frames = count_frames(&log)?;
+        report.camera_frames = match upload {
+            // The robot hands its uploaded segments to the dock and deletes them.
+            Some(_) => logged_frames(&cfg.out.join("robot").join("summary.json"))?,
+            None => count_frames(&log)?,
+        };
     }
     let path = cfg.out.join("report.json");
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
@@ -388,5 +425,24 @@ pub fn score(cfg: &RunConfig, tour: &Tour, tracks: &Tracks, samples: &[score::Sa
         cycles: 0,
         obstacle_stops: 0,
         camera_frames: 0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn logged_frames_leave_out_those_dropped_on_the_way() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("summary.json");
+        std::fs::write(
+            &p,
+            r#"{"camera_frames":120,"camera_frames_dropped":3,"log_frames_dropped":2}"#,
+        )
+        .unwrap();
+        assert_eq!(logged_frames(&p).unwrap(), 115);
+        std::fs::write(&p, "not json").unwrap();
+        assert!(logged_frames(&p).is_err());
     }
 }

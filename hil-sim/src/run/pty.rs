@@ -3,7 +3,10 @@
 //! robot's `poses.tsv` and this side's ground truth share CLOCK_MONOTONIC, so they pair up.
 
 use super::score::{truth_at, Sample};
-use super::{build_world, score, sim_camera, step_people, time_limit_s, Report, RunConfig, Tracks};
+use super::{
+    build_world, score, sim_camera, step_people, time_limit_s, Report, RobotUpload, RunConfig,
+    Tracks,
+};
 use crate::camera::{CameraServer, CameraView, ServerConfig};
 use crate::fakes::faults::Faults;
 use crate::fakes::roboclaw::{RoboClaw, RoboClawModel};
@@ -53,6 +56,7 @@ pub fn run(
     cfg: &RunConfig,
     grid: &OccupancyGrid,
     tour: &Tour,
+    upload: Option<&RobotUpload>,
 ) -> Result<(Report, Tracks, Vec<BoxObstacle>)> {
     let robot_bin = robot_binary(cfg)?;
     let tour_path = match &cfg.tour {
@@ -124,6 +128,17 @@ pub fn run(
             .arg(format!("sim:{}", path.display()))
             .arg("--camera-rate")
             .arg(rate_hz.to_string());
+    }
+    if let Some(u) = upload {
+        command
+            .arg("--dock")
+            .arg(&u.dock_url)
+            .arg("--token")
+            .arg(&u.token)
+            .arg("--robot-id")
+            .arg(&u.robot_id)
+            .arg("--store-id")
+            .arg(&u.store_id);
     }
     let mut child = command
         .stdin(Stdio::null())
