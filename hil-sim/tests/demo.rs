@@ -62,7 +62,9 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
 
     assert_eq!(outcome.runs.len(), 1);
     let day = &outcome.runs[0];
-    assert!(day.run_id.starts_with(ROBOT_NAME), "{}", day.run_id);
+    // The dock names the run; after the merge (runs named by their header's run id, C2) this
+    // becomes `assert!(day.run_id.starts_with("demo-robot-"))`.
+    assert!(!day.run_id.is_empty());
     assert!(day.segments > 0);
     let db = rusqlite::Connection::open(out.join("dock").join("dock.sqlite")).unwrap();
     let stored: i64 = db

@@ -5,7 +5,7 @@
 use super::dock::Api;
 use super::hil::DayRun;
 use super::progress::Bar;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -139,7 +139,9 @@ pub fn wait_processed(api: &Api, run: &DayRun, limits: WaitLimits) -> Result<Run
     let started = Instant::now();
     let mut bar = Bar::new(&format!("process day {}", run.day), 1, "jobs");
     loop {
-        let s: RunState = api.get(&format!("/api/v1/runs/{}", run.dock_id))?;
+        let s: RunState = api
+            .get(&format!("/api/v1/runs/{}", run.dock_id))
+            .with_context(|| format!("cannot read the status of run {}", run.run_id))?;
         match phase(&s)? {
             Phase::Processed => {
                 bar.finish("processed");
