@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CaptureConfig {
@@ -15,6 +15,19 @@ pub struct CaptureConfig {
     pub rate_hz: f64,
     /// Wait between reconnect attempts while the device is gone.
     pub retry: Duration,
+}
+
+impl CaptureConfig {
+    /// How long the camera may stay silent before that is an error: three frame periods, and
+    /// never under a second.
+    pub fn silence(&self) -> Duration {
+        let period = if self.rate_hz > 0.0 {
+            3.0 / self.rate_hz
+        } else {
+            0.0
+        };
+        Duration::from_secs_f64(period.clamp(1.0, 3600.0))
+    }
 }
 
 impl Default for CaptureConfig {
@@ -33,6 +46,9 @@ pub struct CaptureStats {
     /// Frames read but not handed on (faster than the configured rate).
     pub decimated: u64,
     pub errors: u64,
+    /// Reads that timed out while frames were still due; expected when the device's period is
+    /// longer than its read timeout, so not errors until the camera stays silent.
+    pub timeouts: u64,
     /// Errors that meant the device was gone (each followed by a reconnect wait).
     pub disconnects: u64,
     pub last_error: Option<String>,
@@ -58,9 +74,28 @@ pub fn spawn(
         .name("camera".into())
         .spawn(move || {
             let mut rate = Decimator::new(config.rate_hz);
+            let silence = config.silence();
+            let mut heard = Instant::now();
             while !stop_t.load(Ordering::Relaxed) {
                 match camera.next_frame() {
+                    Err(e) if e.is_timeout() && heard.elapsed() < silence => {
+                        if let Ok(mut s) = stats_t.lock() {
+                            s.timeouts += 1;
+                        }
+                    }
+                    Err(e) if e.is_timeout() => {
+                        if let Ok(mut s) = stats_t.lock() {
+                            s.errors += 1;
+                            s.last_error = Some(format!(
+                                "no frame for {:.1} s ({e})",
+                                heard.elapsed().as_secs_f64()
+                            ));
+                        }
+                        // One error per silent period.
+                        heard = Instant::now();
+                    }
                     Ok(frame) => {
+                        heard = Instant::now();
                         let keep = rate.keep(frame.stamp_ns);
                         if let Ok(mut s) = stats_t.lock() {
                             s.last_stamp_ns = Some(frame.stamp_ns);
@@ -237,7 +272,44 @@ mod tests {
         assert_eq!(got.len(), 3);
         assert!(stats.frames >= 5, "{stats:?}");
         assert_eq!(stats.frames, 3 + dropped.load(Ordering::Relaxed));
-        assert!(stats.disconnects >= 2 && stats.errors > stats.disconnects);
+        // Timeouts between frames are not errors: only the disconnects are.
+        assert!(stats.disconnects >= 2 && stats.errors == stats.disconnects);
+        assert!(stats.timeouts >= 2, "{stats:?}");
         assert!(stats.last_error.is_some());
+    }
+
+    /// Never delivers: every read times out.
+    struct Silent;
+
+    impl Camera for Silent {
+        fn next_frame(&mut self) -> Result<Frame, CameraError> {
+            std::thread::sleep(Duration::from_millis(20));
+            Err(SimError::Timeout { path: "s".into() }.into())
+        }
+    }
+
+    #[test]
+    fn a_camera_silent_past_three_periods_is_an_error_once_per_silence() {
+        let cfg = CaptureConfig {
+            rate_hz: 10.0,
+            retry: Duration::from_millis(5),
+        };
+        assert_eq!(cfg.silence(), Duration::from_secs(1));
+        assert_eq!(
+            CaptureConfig {
+                rate_hz: 0.5,
+                ..cfg
+            }
+            .silence(),
+            Duration::from_secs(6)
+        );
+        let t = spawn(Box::new(Silent), cfg, |_| {}).unwrap();
+        std::thread::sleep(Duration::from_millis(2300));
+        let stats = t.stop();
+        assert_eq!(stats.errors, 2, "{stats:?}");
+        assert!(stats.timeouts > 50, "{stats:?}");
+        assert!(stats
+            .last_error
+            .is_some_and(|e| e.starts_with("no frame for 1.")));
     }
 }

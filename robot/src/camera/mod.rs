@@ -47,6 +47,15 @@ impl CameraError {
             Self::Sim(e) => e.is_disconnect(),
         }
     }
+
+    /// No frame within one read: normal below the read timeout's rate, a fault only when it
+    /// goes on (the capture thread decides).
+    pub fn is_timeout(&self) -> bool {
+        matches!(
+            self,
+            Self::V4l2(v4l2::V4l2Error::Timeout { .. }) | Self::Sim(sim::SimError::Timeout { .. })
+        )
+    }
 }
 
 /// Which camera the configuration names.
