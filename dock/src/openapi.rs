@@ -4,7 +4,7 @@ use axum::Json;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use crate::api::{frames, views};
+use crate::api::{frames, reports, views};
 use crate::upload::routes;
 
 struct BearerAuth;
@@ -26,11 +26,12 @@ impl Modify for BearerAuth {
     paths(
         routes::create, routes::status, routes::offset, routes::append,
         views::robots, views::runs, views::run_segments, views::segments, views::jobs, views::job,
-        frames::run_frames, frames::frame_image,
+        frames::run_frames, frames::frame_image, reports::create, reports::list,
     ),
     modifiers(&BearerAuth),
     tags((name = "uploads", description = "Resumable segment upload (docs/upload-protocol.md)"),
-         (name = "views", description = "Read-only views"))
+         (name = "views", description = "Read-only views"),
+         (name = "reports", description = "Robots' reports about their day (docs/boot.md)"))
 )]
 pub struct ApiDoc;
 

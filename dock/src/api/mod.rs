@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod frames;
+pub mod reports;
 pub mod views;
 
 use std::collections::HashMap;
@@ -100,6 +101,8 @@ pub fn router(state: Arc<AppState>) -> Router {
                 .patch(routes::append),
         )
         .route("/api/v1/robots", get(views::robots))
+        .route("/api/v1/robots/self/reports", post(reports::create))
+        .route("/api/v1/reports", get(reports::list))
         .route("/api/v1/runs", get(views::runs))
         .route("/api/v1/runs/{id}/segments", get(views::run_segments))
         .route("/api/v1/runs/{id}/frames", get(frames::run_frames))

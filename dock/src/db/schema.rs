@@ -86,6 +86,17 @@ const MIGRATIONS: &[&str] = &[
         scan_id INTEGER REFERENCES scans(id),
         UNIQUE (segment_id, seq)
     );",
+    // (branch boot) robots' reports about their day: self-check failures, missed windows, runs.
+    "CREATE TABLE reports (
+        id INTEGER PRIMARY KEY,
+        robot_id INTEGER NOT NULL REFERENCES robots(id),
+        store TEXT NOT NULL,
+        kind TEXT NOT NULL CHECK (kind IN ('self_check_failed', 'missed_window', 'run_done')),
+        detail TEXT NOT NULL,
+        at TEXT NOT NULL,
+        received_ms INTEGER NOT NULL
+    );
+    CREATE INDEX reports_by_robot ON reports (robot_id, id);",
 ];
 
 /// The version this build brings a database to.

@@ -7,16 +7,18 @@ use crate::control::record::TsvRecorder;
 use crate::control::step::{ControlConfig, Controller, NOMINAL_WHEELS};
 use crate::control::timing::LoopTiming;
 use crate::control::tour_file::read_tour;
+use crate::devices::odometry::WheelGeometry;
 use crate::devices::roboclaw::{MotorConfig, RoboClaw};
 use crate::devices::scip2::{LidarConfig, Utm30lx};
 use crate::runlog::header::{self, RunIdentity};
 use crate::runlog::{RunLogSink, RunLogWriter, WriterConfig, WriterReport};
 use crate::upload::{find_segments, UploaderConfig};
 use anyhow::{Context, Result};
+use shared::camera::CameraCalibration;
 use shared::map_io::RosMap;
 use shared::runlog::{CameraFrame, EndReason, Header};
 use shared::tour::Tour;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::Arc;
@@ -72,7 +74,87 @@ pub struct Args {
     pub token: Option<String>,
 }
 
+/// One tour's settings: `robot drive` takes them from its flags, `robot run` from its
+/// configuration, and both drive it through [`drive_tour`].
+#[derive(Debug, Clone)]
+pub struct TourSpec {
+    pub map: PathBuf,
+    pub tour: PathBuf,
+    pub lidar: PathBuf,
+    pub motor: PathBuf,
+    pub out: PathBuf,
+    pub log: PathBuf,
+    pub seed: u64,
+    pub max_duration: Option<f64>,
+    pub speed: f64,
+    pub robot_id: String,
+    pub store_id: String,
+    pub camera: Option<String>,
+    pub camera_rate: f64,
+    pub wheels: WheelGeometry,
+    pub calibration: CameraCalibration,
+    /// The dock's URL and this robot's token there.
+    pub dock: Option<(String, String)>,
+}
+
+impl TourSpec {
+    fn from_args(args: Args) -> Self {
+        let store_id = args.store_id.clone().unwrap_or_else(|| {
+            args.map
+                .file_stem()
+                .map_or_else(|| "store".into(), |s| s.to_string_lossy().into_owned())
+        });
+        Self {
+            log: args.log.clone().unwrap_or_else(|| args.out.join("log")),
+            dock: args.dock.zip(args.token),
+            map: args.map,
+            tour: args.tour,
+            lidar: args.lidar,
+            motor: args.motor,
+            out: args.out,
+            seed: args.seed,
+            max_duration: args.max_duration,
+            speed: args.speed,
+            robot_id: args.robot_id,
+            store_id,
+            camera: args.camera,
+            camera_rate: args.camera_rate,
+            wheels: NOMINAL_WHEELS,
+            calibration: header::default_camera(),
+        }
+    }
+}
+
+/// How a tour went.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TourOutcome {
+    pub run_id: String,
+    pub finished: bool,
+    /// Stopped by a signal.
+    pub interrupted: bool,
+    pub duration_s: f64,
+    /// What became of the upload, when a dock was given.
+    pub upload: Option<String>,
+}
+
+/// A flag set by SIGINT or SIGTERM: the loops that move the robot poll it and stop the motors.
+pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&stop))
+            .context("cannot install the signal handler")?;
+    }
+    Ok(stop)
+}
+
 pub fn run(args: Args) -> Result<()> {
+    let stop = stop_on_signals()?;
+    drive_tour(&TourSpec::from_args(args), &stop).map(drop)
+}
+
+/// Drives one tour on the devices, records it, and uploads it when a dock is given; `stop`
+/// ends it early with the motors stopped and the log closed.
+pub fn drive_tour(args: &TourSpec, stop: &AtomicBool) -> Result<TourOutcome> {
     anyhow::ensure!(
         args.speed > 0.0 && args.speed <= 1.4,
         "--speed {} m/s is outside (0, 1.4]",
@@ -91,19 +173,15 @@ pub fn run(args: Args) -> Result<()> {
     let tour = read_tour(&args.tour)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, Arc::clone(&stop))
-            .context("cannot install the signal handler")?;
-    }
 
     let mut config = ControlConfig::default();
     config.hl.max_speed_mps = args.speed;
+    config.wheels = args.wheels;
     let mut lidar = Utm30lx::new(LidarConfig::new(&args.lidar));
     lidar
         .connect()
         .with_context(|| format!("laser at {}", args.lidar.display()))?;
-    let mut motor = RoboClaw::new(MotorConfig::new(&args.motor, NOMINAL_WHEELS));
+    let mut motor = RoboClaw::new(MotorConfig::new(&args.motor, args.wheels));
     motor
         .connect()
         .with_context(|| format!("motor controller at {}", args.motor.display()))?;
@@ -112,9 +190,10 @@ pub fn run(args: Args) -> Result<()> {
     let start_ns = crate::control::clock::Clock::now_ns(&clock);
     let mut controller = Controller::new(&map.grid, &tour, config, args.seed, start_ns)?;
     let mut recorder = TsvRecorder::create_in(&args.out)?;
-    let log_dir = args.log.clone().unwrap_or_else(|| args.out.join("log"));
-    let header = run_header(&args, &map, &tour, controller.config(), start_ns)?;
-    let writer = RunLogWriter::create(&log_dir, header, WriterConfig::default())
+    let log_dir = &args.log;
+    let header = run_header(args, &map, &tour, controller.config(), start_ns)?;
+    let run_id = header.run_id.clone();
+    let writer = RunLogWriter::create(log_dir, header, WriterConfig::default())
         .with_context(|| format!("cannot start the run log in {}", log_dir.display()))?;
     let mut runlog = RunLogSink::new(writer);
     if let Some(frames) = frames {
@@ -130,7 +209,7 @@ pub fn run(args: Args) -> Result<()> {
         &mut controller,
         lidar,
         &mut motor,
-        &stop,
+        stop,
         args.max_duration.map(Duration::from_secs_f64),
         &mut timing,
         &mut [&mut recorder, &mut runlog],
@@ -145,7 +224,7 @@ pub fn run(args: Args) -> Result<()> {
     let log = runlog
         .finish(end)
         .with_context(|| format!("cannot finish the run log in {}", log_dir.display()))?;
-    write_summary(&args, &controller, &summary, &timing, &log, camera.as_ref())?;
+    write_summary(args, &controller, &summary, &timing, &log, camera.as_ref())?;
     if summary.halted {
         eprintln!(
             "robot drive: stopped: the run log ended ({})",
@@ -178,32 +257,42 @@ pub fn run(args: Args) -> Result<()> {
         timing.quantile_ms(0.99),
         timing.misses()
     );
-    if let (Some(dock), Some(token)) = (&args.dock, &args.token) {
-        upload_run(dock, token, &log_dir);
-    }
-    Ok(())
+    let upload = args
+        .dock
+        .as_ref()
+        .map(|(dock, token)| upload_run(dock, token, log_dir));
+    Ok(TourOutcome {
+        run_id,
+        finished: summary.finished,
+        interrupted: summary.interrupted,
+        duration_s: summary.duration_s,
+        upload,
+    })
 }
 
-/// Sends the finished run's segments to the dock. A failure is reported, not returned: the tour
-/// itself went fine, and whatever was not uploaded stays for the next `robot upload`.
-fn upload_run(dock: &str, token: &str, log_dir: &std::path::Path) {
+/// Sends the finished run's segments to the dock and says how that went. A failure is reported,
+/// not returned: the tour itself went fine, and whatever was not uploaded stays for the next
+/// `robot upload`.
+fn upload_run(dock: &str, token: &str, log_dir: &Path) -> String {
     let result = find_segments(&[log_dir.to_path_buf()])
         .map_err(anyhow::Error::from)
         .and_then(|paths| {
             let n = paths.len();
             super::upload::send(UploaderConfig::new(dock, token), &paths, false).map(|f| (f, n))
         });
-    match result {
-        Ok((0, n)) => eprintln!("robot drive: {n} segments uploaded to {dock}"),
-        Ok((failed, n)) => eprintln!(
-            "robot drive: {failed} of {n} segments not uploaded to {dock}; they stay in {} for `robot upload`",
+    let outcome = match result {
+        Ok((0, n)) => format!("{n} segments uploaded to {dock}"),
+        Ok((failed, n)) => format!(
+            "{failed} of {n} segments not uploaded to {dock}; they stay in {} for `robot upload`",
             log_dir.display()
         ),
-        Err(e) => eprintln!(
-            "robot drive: upload to {dock} failed: {e:#}; the segments stay in {} for `robot upload`",
+        Err(e) => format!(
+            "upload to {dock} failed: {e:#}; the segments stay in {} for `robot upload`",
             log_dir.display()
         ),
-    }
+    };
+    eprintln!("robot drive: {outcome}");
+    outcome
 }
 
 /// Frames waiting for the control loop to hand them to the run log; more than this and the
@@ -250,7 +339,7 @@ fn start_camera(
 }
 
 fn write_summary(
-    args: &Args,
+    args: &TourSpec,
     controller: &Controller,
     summary: &LiveSummary,
     timing: &LoopTiming,
@@ -293,22 +382,17 @@ fn write_summary(
 }
 
 fn run_header(
-    args: &Args,
+    args: &TourSpec,
     map: &RosMap,
     tour: &Tour,
     config: &ControlConfig,
     start_ns: u64,
 ) -> Result<Header> {
     let wall = header::wall_clock_now();
-    let store_id = args.store_id.clone().unwrap_or_else(|| {
-        args.map
-            .file_stem()
-            .map_or_else(|| "store".into(), |s| s.to_string_lossy().into_owned())
-    });
     let id = RunIdentity {
         run_id: format!("{}-{}", args.robot_id, header::compact_stamp(&wall)),
         robot_id: args.robot_id.clone(),
-        store_id,
+        store_id: args.store_id.clone(),
         map_path: args.map.display().to_string(),
         map_hash: header::map_hash(&args.map, &map.image_path)?,
         start_wall_clock: wall,
@@ -320,6 +404,6 @@ fn run_header(
         tour,
         args.seed,
         start_ns,
-        header::default_camera(),
+        args.calibration,
     )?)
 }
