@@ -1,6 +1,7 @@
 //! The robot's onboard software as a library, so the simulator and the tests call the same code
 //! the `robot` binary runs.
 
+pub mod boot;
 pub mod camera;
 pub mod cmd;
 pub mod control;

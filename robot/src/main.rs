@@ -38,6 +38,8 @@ enum Command {
     },
     /// Rerun a run log's control inputs through the control step and check its outputs match.
     Replay(robot::cmd::replay::Args),
+    /// The robot's service: wait for the store's tour window, self-check, tour, upload, report.
+    Run(robot::cmd::run::Args),
     /// Upload finished run-log segments to the dock (resumable; deletes them after its receipt).
     Upload(robot::cmd::upload::Args),
 }
@@ -60,6 +62,7 @@ fn main() -> Result<()> {
         Command::Localize(a) => robot::cmd::localize::run(a),
         Command::Log { command } => robot::cmd::log::run(command),
         Command::Replay(a) => robot::cmd::replay::run(a),
+        Command::Run(a) => robot::cmd::run::run(a),
         Command::Upload(a) => robot::cmd::upload::run(a),
     }
 }

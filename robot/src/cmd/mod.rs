@@ -6,6 +6,7 @@ pub mod log;
 pub mod plan;
 pub mod probe;
 pub mod replay;
+pub mod run;
 pub mod solve;
 pub mod synth;
 pub mod upload;
