@@ -106,7 +106,7 @@ impl DayLoop<'_> {
             ReportKind::MissedWindow,
             format!(
                 "{why} at {}: the tour of {} had to start between {} and {} (opening {})",
-                self.clock.now(),
+                report::stamp(self.clock.now()),
                 w.date,
                 w.start.strftime("%H:%M %Z"),
                 w.latest.strftime("%H:%M %Z"),

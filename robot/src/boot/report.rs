@@ -37,9 +37,14 @@ impl Report {
             store: store.to_string(),
             kind,
             detail,
-            at: at.to_string(),
+            at: stamp(at),
         }
     }
+}
+
+/// `at` to the second, RFC 3339: what reports and their details show.
+pub fn stamp(at: Timestamp) -> String {
+    at.round(jiff::Unit::Second).unwrap_or(at).to_string()
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -133,6 +138,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let at: Timestamp = "2026-12-14T05:30:00Z".parse().unwrap();
         let r = Report::new("r1", "s1", ReportKind::SelfCheckFailed, "lidar".into(), at);
+        assert_eq!(
+            stamp("2026-12-14T05:30:00.6Z".parse().unwrap()),
+            "2026-12-14T05:30:01Z"
+        );
         record(dir.path(), &r, &Ok(())).unwrap();
         record(dir.path(), &r, &Err("dock down".into())).unwrap();
         let text = std::fs::read_to_string(events_path(dir.path())).unwrap();
