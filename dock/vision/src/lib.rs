@@ -1,6 +1,7 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
 
 pub mod dsift;
+pub mod ivf;
 pub mod library;
 pub mod nbnn;
 pub mod recognize;

@@ -10,10 +10,14 @@
 //! products:  upc str | name str | has_size u8 | width,height,depth f32 | n u32 | n × department str
 //! templates: product u32 | width u32 | height u32
 //! arrays:    template u32 × d | x f32 × d | y f32 × d | scale f32 × d | descriptor f32 × d·dim
+//! ivf:       lists u32 | centroid f32 × lists·dim | list u32 × d
 //! (str = byte length u32 + UTF-8)
 //! ```
+//! Version 2 added the inverted file (its k-means is too slow to redo at every load); version 1
+//! files are refused with a request to rebuild.
 
 use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView};
+use crate::ivf::Ivf;
 use crate::nbnn::{ClassIndex, NnError};
 use image::GrayImage;
 use rand::seq::index::sample;
@@ -23,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"VISNLIB\0";
 /// Bumped whenever the layout changes.
-pub const LIBRARY_VERSION: u32 = 1;
+pub const LIBRARY_VERSION: u32 = 2;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LibraryError {
@@ -49,7 +53,10 @@ pub enum LibraryError {
     },
     #[error("not a template library (bad magic)")]
     Magic,
-    #[error("template library version {0} is not supported (this build reads {LIBRARY_VERSION})")]
+    #[error(
+        "template library version {0} is not supported (this build reads {LIBRARY_VERSION}): \
+         rebuild it with `dock library build`"
+    )]
     Version(u32),
     #[error("template library is truncated or corrupt: {0}")]
     Corrupt(&'static str),
@@ -100,6 +107,8 @@ pub struct BuildParams {
     /// min(this, the poorest product's count).
     pub max_per_product: usize,
     pub seed: u64,
+    /// Lists of the inverted file for approximate matching; 0 = [`auto_lists`].
+    pub ivf_lists: usize,
 }
 
 impl Default for BuildParams {
@@ -109,6 +118,7 @@ impl Default for BuildParams {
             bin_sizes: vec![4, 8],
             max_per_product: 300,
             seed: 1,
+            ivf_lists: 0,
         }
     }
 }
@@ -127,6 +137,25 @@ pub struct Library {
     pub y: Vec<f32>,
     pub scale: Vec<f32>,
     index: ClassIndex,
+    ivf: Ivf,
+}
+
+/// IVF lists for `n` descriptors: about √n, so the coarse and the fine scans cost about the
+/// same per query.
+pub fn auto_lists(n: usize) -> usize {
+    ((n as f64).sqrt().round() as usize).max(1)
+}
+
+/// Where a library's inverted file comes from.
+enum IvfSource {
+    Train {
+        lists: usize,
+        seed: u64,
+    },
+    Stored {
+        centroids: Vec<f32>,
+        list_of: Vec<u32>,
+    },
 }
 
 impl PartialEq for Library {
@@ -139,6 +168,8 @@ impl PartialEq for Library {
             && self.x == o.x
             && self.y == o.y
             && self.scale == o.scale
+            && self.ivf.centroids() == o.ivf.centroids()
+            && self.ivf.list_of() == o.ivf.list_of()
     }
 }
 
@@ -155,8 +186,13 @@ pub struct Parts {
 }
 
 impl Library {
-    /// Checks that the arrays agree and indexes the descriptors (also for synthetic libraries).
+    /// Checks that the arrays agree and indexes the descriptors (also for synthetic libraries),
+    /// training the inverted file with [`auto_lists`] lists.
     pub fn from_parts(p: Parts) -> Result<Self, LibraryError> {
+        Self::assemble(p, IvfSource::Train { lists: 0, seed: 1 })
+    }
+
+    fn assemble(p: Parts, ivf: IvfSource) -> Result<Self, LibraryError> {
         if p.products.is_empty() {
             return Err(LibraryError::NoProducts);
         }
@@ -184,6 +220,16 @@ impl Library {
             .map(|&t| p.templates[t as usize].product)
             .collect();
         let index = ClassIndex::new(p.dim, &p.descriptors, &labels, p.products.len())?;
+        let nc = p.products.len();
+        let ivf = match ivf {
+            IvfSource::Train { lists, seed } => {
+                let lists = if lists == 0 { auto_lists(n) } else { lists };
+                Ivf::train(p.dim, &p.descriptors, &labels, nc, lists, seed)?
+            }
+            IvfSource::Stored { centroids, list_of } => {
+                Ivf::from_lists(p.dim, &p.descriptors, &labels, nc, centroids, list_of)?
+            }
+        };
         Ok(Self {
             products: p.products,
             templates: p.templates,
@@ -194,12 +240,18 @@ impl Library {
             y: p.y,
             scale: p.scale,
             index,
+            ivf,
         })
     }
 
     /// The matcher over this library's descriptors, one class per product.
     pub fn index(&self) -> &ClassIndex {
         &self.index
+    }
+
+    /// The approximate matcher: one inverted file over all descriptors.
+    pub fn ivf(&self) -> &Ivf {
+        &self.ivf
     }
 
     pub fn len(&self) -> usize {
@@ -330,7 +382,13 @@ impl Library {
                 parts.scale.push(r.scale);
             }
         }
-        Self::from_parts(parts)
+        Self::assemble(
+            parts,
+            IvfSource::Train {
+                lists: params.ivf_lists,
+                seed: params.seed,
+            },
+        )
     }
 
     /// Builds from a catalog (`catalog.json` or its folder), resolving images against it.
@@ -462,6 +520,13 @@ impl Library {
                 out.extend_from_slice(&v.to_le_bytes());
             }
         }
+        out.extend_from_slice(&(self.ivf.n_lists() as u32).to_le_bytes());
+        for v in self.ivf.centroids() {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for v in self.ivf.list_of() {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
         out
     }
 
@@ -517,15 +582,13 @@ impl Library {
             }
             templates.push(t);
         }
+        // The arrays, the list count and the list of each descriptor; the centroids follow.
         let want = nd
-            .checked_mul(16 + 4 * dim)
+            .checked_mul(20 + 4 * dim)
+            .and_then(|v| v.checked_add(4))
             .ok_or(LibraryError::Corrupt("descriptor count overflows"))?;
-        if r.remaining() != want {
-            return Err(LibraryError::Corrupt(if r.remaining() < want {
-                "descriptor arrays are truncated"
-            } else {
-                "trailing bytes after the descriptor arrays"
-            }));
+        if r.remaining() < want {
+            return Err(LibraryError::Corrupt("descriptor arrays are truncated"));
         }
         let template_of = r.u32s(nd)?;
         if template_of.iter().any(|&t| t as usize >= nt) {
@@ -535,7 +598,21 @@ impl Library {
         let y = r.f32s(nd)?;
         let scale = r.f32s(nd)?;
         let descriptors = r.f32s(nd * dim)?;
-        Self::from_parts(Parts {
+        let lists = r.u32()? as usize;
+        let ivf_bytes = lists
+            .checked_mul(dim * 4)
+            .and_then(|v| v.checked_add(nd * 4))
+            .ok_or(LibraryError::Corrupt("list count overflows"))?;
+        if r.remaining() != ivf_bytes {
+            return Err(LibraryError::Corrupt(if r.remaining() < ivf_bytes {
+                "inverted file is truncated"
+            } else {
+                "trailing bytes after the inverted file"
+            }));
+        }
+        let centroids = r.f32s(lists * dim)?;
+        let list_of = r.u32s(nd)?;
+        let parts = Parts {
             products,
             templates,
             dim,
@@ -544,7 +621,8 @@ impl Library {
             x,
             y,
             scale,
-        })
+        };
+        Self::assemble(parts, IvfSource::Stored { centroids, list_of })
     }
 
     pub fn save(&self, path: &Path) -> Result<(), LibraryError> {
@@ -760,12 +838,12 @@ pub(crate) mod tests {
             Err(LibraryError::Magic)
         ));
         assert!(matches!(Library::from_bytes(&[]), Err(LibraryError::Magic)));
-        let mut v2 = bytes.clone();
-        v2[8] = 2;
-        assert!(matches!(
-            Library::from_bytes(&v2),
-            Err(LibraryError::Version(2))
-        ));
+        // A version-1 file (no inverted file) asks for a rebuild.
+        let mut v1 = bytes.clone();
+        v1[8] = 1;
+        let err = Library::from_bytes(&v1).unwrap_err();
+        assert!(matches!(err, LibraryError::Version(1)), "{err}");
+        assert!(err.to_string().contains("rebuild"), "{err}");
         for cut in [12, 30, 60, bytes.len() - 1] {
             assert!(
                 matches!(

@@ -35,6 +35,8 @@ pub enum NnError {
     QueryDim { got: usize, want: usize },
     #[error("more than 2^32 - 2 descriptors")]
     TooMany,
+    #[error("inverted file: {0}")]
+    Ivf(&'static str),
 }
 
 /// Library descriptors grouped by class, packed for the kernel.
@@ -402,6 +404,46 @@ impl ClassIndex {
                 }
             }
         }
+    }
+}
+
+/// Queries per micro-row of [`dot_tile`]: the AVX2 kernel's register blocking.
+pub(crate) const TILE_ROWS: usize = 6;
+
+/// Which dot-product kernel this CPU runs, detected once per search.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TileKernel {
+    avx2: bool,
+}
+
+impl TileKernel {
+    pub(crate) fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            Self {
+                avx2: std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma"),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            Self { avx2: false }
+        }
+    }
+
+    /// `acc[i][j] = q_i · d_j` for one micro-row of [`TILE_ROWS`] queries packed
+    /// dimension-major and one panel.
+    #[inline]
+    pub(crate) fn dots(self, q: &[f32], panel: &[f32], acc: &mut [[f32; LANES]; TILE_ROWS]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if self.avx2 {
+                // SAFETY: `avx2` is only set after the CPU was checked for AVX2 and FMA.
+                unsafe { avx2_kernel(q, panel, acc) };
+                return;
+            }
+        }
+        portable_kernel::<TILE_ROWS>(q, panel, acc);
     }
 }
 

@@ -8,6 +8,58 @@ use crate::library::Library;
 use crate::nbnn::{NnError, TopK, NO_MATCH};
 use crate::vote::{candidates, Candidate, Vote, VoteError, VoteParams};
 use image::GrayImage;
+use std::str::FromStr;
+
+/// How frame descriptors find their nearest classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Matcher {
+    /// Every descriptor of every product (the reference).
+    Exact,
+    /// Local NBNN over the library's inverted file, scanning the lists of the `probes`
+    /// nearest centroids.
+    Ivf { probes: usize },
+}
+
+/// Probes of the default approximate matcher.
+pub const DEFAULT_PROBES: usize = 8;
+
+impl Default for Matcher {
+    fn default() -> Self {
+        Matcher::Ivf {
+            probes: DEFAULT_PROBES,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error("matcher {0:?}: expected `exact` or `ivf` / `ivf:PROBES` (PROBES ≥ 1)")]
+pub struct BadMatcher(String);
+
+impl FromStr for Matcher {
+    type Err = BadMatcher;
+    /// `exact`, `ivf` (default probes) or `ivf:PROBES`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || BadMatcher(s.to_string());
+        match s.split_once(':') {
+            None if s == "exact" => Ok(Matcher::Exact),
+            None if s == "ivf" => Ok(Matcher::default()),
+            Some(("ivf", p)) => match p.parse::<usize>() {
+                Ok(probes) if probes >= 1 => Ok(Matcher::Ivf { probes }),
+                _ => Err(bad()),
+            },
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl std::fmt::Display for Matcher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Matcher::Exact => write!(f, "exact"),
+            Matcher::Ivf { probes } => write!(f, "ivf:{probes}"),
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
@@ -20,6 +72,7 @@ pub struct Params {
     /// background its votes are weighted against.
     pub top_k: usize,
     pub vote: VoteParams,
+    pub matcher: Matcher,
 }
 
 impl Default for Params {
@@ -29,6 +82,7 @@ impl Default for Params {
             bin_sizes: vec![4, 6, 8],
             top_k: 10,
             vote: VoteParams::default(),
+            matcher: Matcher::default(),
         }
     }
 }
@@ -104,6 +158,20 @@ pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
     out
 }
 
+/// The `top_k` nearest products of each descriptor (row-major `n × lib.dim`) with the matcher
+/// `matcher` selects.
+pub fn match_descriptors(
+    lib: &Library,
+    descriptors: &[f32],
+    top_k: usize,
+    matcher: Matcher,
+) -> Result<TopK, NnError> {
+    match matcher {
+        Matcher::Exact => lib.index().nearest_top_k(descriptors, top_k),
+        Matcher::Ivf { probes } => lib.ivf().nearest_top_k(descriptors, top_k, probes),
+    }
+}
+
 /// Product candidates in one frame, strongest first.
 pub fn recognize_frame(
     lib: &Library,
@@ -111,7 +179,7 @@ pub fn recognize_frame(
     params: &Params,
 ) -> Result<Vec<Candidate>, RecognizeError> {
     let (data, kps) = describe(img, params.step, &params.bin_sizes)?;
-    let top = lib.index().nearest_top_k(&data, params.top_k)?;
+    let top = match_descriptors(lib, &data, params.top_k, params.matcher)?;
     let v = votes(lib, &top, &kps);
     let sizes = lib.mean_template_size();
     Ok(candidates(
