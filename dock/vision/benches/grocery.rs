@@ -1,13 +1,15 @@
 //! Top-1 accuracy on the Grocery Store photos (../shared/data/shelves/grocerystore, SOURCE.md):
 //! library from the 31 Packages iconic images (department = coarse class), every Packages photo
 //! classified by (a) the highest heatmap peak (voting) and (b) plain image-level NBNN (least
-//! summed distance), fine and coarse. Env: GROCERY_EVERY (photo stride), GROCERY_MAX_PER,
-//! GROCERY_BINS (frame bin sizes, comma-separated), GROCERY_SIGMA, GROCERY_TOPK.
+//! summed distance), fine and coarse, with exact matching and the approximate (IVF) matcher
+//! side by side on the same descriptors. Env: GROCERY_EVERY (photo stride), GROCERY_MAX_PER,
+//! GROCERY_BINS (frame bin sizes, comma-separated), GROCERY_SIGMA, GROCERY_TOPK,
+//! GROCERY_MATCHER (the approximate matcher, default `ivf`).
 
 use std::path::Path;
 use std::time::Instant;
 use vision::library::{BuildParams, Library};
-use vision::recognize::{describe, votes, Params};
+use vision::recognize::{describe, match_descriptors, votes, Matcher, Params};
 use vision::vote::candidates;
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -17,7 +19,7 @@ fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let data = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../../shared/data/shelves/grocerystore/dataset");
     let every: usize = env("GROCERY_EVERY", 1);
@@ -31,22 +33,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     params.vote.sigma = env("GROCERY_SIGMA", params.vote.sigma);
     params.top_k = env("GROCERY_TOPK", params.top_k);
+    let approx: Matcher = env("GROCERY_MATCHER", Matcher::default());
     let t = Instant::now();
     let lib = Library::from_folders(
         &data.join("iconic-images-and-descriptions/Packages"),
         &build,
     )?;
     println!(
-        "library: {} products, {} descriptors, built in {:.1} s",
+        "library: {} products, {} descriptors, {} IVF lists, built in {:.1} s",
         lib.products.len(),
         lib.len(),
+        lib.ivf().n_lists(),
         t.elapsed().as_secs_f64()
     );
     let sizes = lib.mean_template_size();
     let list = std::fs::read_to_string(data.join("train_subset.txt"))?;
-    let (mut n, mut vote_fine, mut vote_coarse, mut nbnn_fine, mut nbnn_coarse) = (0, 0, 0, 0, 0);
-    let t = Instant::now();
-    let mut stages = [0.0f64; 3];
+    let matchers = [Matcher::Exact, approx];
+    // Per matcher: vote fine/coarse, NBNN fine/coarse hits, NN seconds, voting seconds.
+    let mut hits = [[0usize; 4]; 2];
+    let mut secs = [[0.0f64; 2]; 2];
+    let mut same_vote = 0usize;
+    let mut n = 0usize;
+    let mut sift = 0.0f64;
     let mut queries = 0usize;
     for line in list
         .lines()
@@ -61,62 +69,65 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let img = image::open(data.join(rel))?.to_luma8();
         let t0 = Instant::now();
         let (q, kps) = describe(&img, params.step, &params.bin_sizes)?;
-        let t1 = Instant::now();
-        let top = lib.index().nearest_top_k(&q, params.top_k)?;
-        let t2 = Instant::now();
-        let v = votes(&lib, &top, &kps);
-        let c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
-            sizes[c as usize]
-        })?;
-        stages[0] += (t1 - t0).as_secs_f64();
-        stages[1] += (t2 - t1).as_secs_f64();
-        stages[2] += t2.elapsed().as_secs_f64();
+        sift += t0.elapsed().as_secs_f64();
         queries += kps.len();
-        let by_vote = c
-            .first()
-            .and_then(|c| c.labels.first())
-            .map(|l| l.0 as usize);
-        let by_nbnn = top
-            .class_sums
-            .iter()
-            .enumerate()
-            .min_by(|a, b| a.1.total_cmp(b.1))
-            .map(|(i, _)| i);
         n += 1;
-        for (guess, fine_ok, coarse_ok) in [
-            (by_vote, &mut vote_fine, &mut vote_coarse),
-            (by_nbnn, &mut nbnn_fine, &mut nbnn_coarse),
-        ] {
-            if let Some(p) = guess.map(|g| &lib.products[g]) {
-                *fine_ok += usize::from(p.name == *fine);
-                *coarse_ok += usize::from(p.departments.first().is_some_and(|d| d == coarse));
+        let mut votes_of = [None, None];
+        for (m, &matcher) in matchers.iter().enumerate() {
+            let t1 = Instant::now();
+            let top = match_descriptors(&lib, &q, params.top_k, matcher)?;
+            let t2 = Instant::now();
+            let v = votes(&lib, &top, &kps);
+            let c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
+                sizes[c as usize]
+            })?;
+            secs[m][0] += (t2 - t1).as_secs_f64();
+            secs[m][1] += t2.elapsed().as_secs_f64();
+            let by_vote = c
+                .first()
+                .and_then(|c| c.labels.first())
+                .map(|l| l.0 as usize);
+            votes_of[m] = by_vote;
+            let by_nbnn = top
+                .class_sums
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .map(|(i, _)| i);
+            for (g, guess) in [by_vote, by_nbnn].into_iter().enumerate() {
+                if let Some(p) = guess.map(|g| &lib.products[g]) {
+                    hits[m][2 * g] += usize::from(p.name == *fine);
+                    hits[m][2 * g + 1] +=
+                        usize::from(p.departments.first().is_some_and(|d| d == coarse));
+                }
             }
         }
+        same_vote += usize::from(votes_of[0] == votes_of[1]);
     }
+    let per = |x: f64| x / n.max(1) as f64;
     let pct = |k: usize| 100.0 * k as f64 / n.max(1) as f64;
     println!(
-        "{n} photos, frame bins {:?}, sigma {} px, top_k {}, {:.2} s/photo",
+        "{n} photos, frame bins {:?}, sigma {} px, top_k {}, {:.0} descriptors and dense SIFT {:.3} s per photo",
         params.bin_sizes,
         params.vote.sigma,
         params.top_k,
-        t.elapsed().as_secs_f64() / n.max(1) as f64
+        per(queries as f64),
+        per(sift)
     );
+    for (m, matcher) in matchers.iter().enumerate() {
+        println!(
+            "{matcher:<7} NN {:.3} s, voting {:.3} s per photo; voting (highest peak) top-1 fine {:.1} %, coarse {:.1} %; plain NBNN top-1 fine {:.1} %, coarse {:.1} %",
+            per(secs[m][0]),
+            per(secs[m][1]),
+            pct(hits[m][0]),
+            pct(hits[m][1]),
+            pct(hits[m][2]),
+            pct(hits[m][3])
+        );
+    }
     println!(
-        "per photo: {:.0} descriptors; dense SIFT {:.3} s, NN {:.3} s, voting {:.3} s",
-        queries as f64 / n.max(1) as f64,
-        stages[0] / n.max(1) as f64,
-        stages[1] / n.max(1) as f64,
-        stages[2] / n.max(1) as f64
-    );
-    println!(
-        "voting (highest peak): top-1 fine {:.1} %, coarse {:.1} %",
-        pct(vote_fine),
-        pct(vote_coarse)
-    );
-    println!(
-        "plain NBNN (no voting): top-1 fine {:.1} %, coarse {:.1} %",
-        pct(nbnn_fine),
-        pct(nbnn_coarse)
+        "{approx} picks exact's product (voting) on {:.1} % of the photos",
+        pct(same_vote)
     );
     Ok(())
 }

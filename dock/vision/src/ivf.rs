@@ -120,7 +120,8 @@ fn scan<F>(
                 }
                 let qn = rows.norms[r];
                 for (j, (&dn, &dot)) in norms.iter().zip(a).enumerate() {
-                    visit(r, p * LANES + j, (qn + dn - 2.0 * dot).max(0.0));
+                    // Same association as the exact path, so equal inputs give equal bits.
+                    visit(r, p * LANES + j, ((dn - 2.0 * dot) + qn).max(0.0));
                 }
             }
         }
@@ -189,7 +190,7 @@ fn assign(kernel: TileKernel, dim: usize, centroids: &[f32], data: &[f32]) -> Ve
 struct Nearest<'a> {
     entries: &'a mut [ClassMatch],
     len: usize,
-    /// Largest kept distance once full, `+inf` before: what a new class must beat.
+    /// Largest kept distance once full, `+inf` before: what a new match must not exceed.
     worst: f32,
 }
 
@@ -212,7 +213,10 @@ impl Nearest<'_> {
             .iter_mut()
             .max_by(|a, b| a.dist.total_cmp(&b.dist).then(a.class.cmp(&b.class)))
         {
-            *w = ClassMatch { class, dist, index };
+            // Equal distances rank by class, as the exact path orders them.
+            if dist < w.dist || (dist == w.dist && class < w.class) {
+                *w = ClassMatch { class, dist, index };
+            }
         }
         if self.len == cap {
             self.worst = self
@@ -485,7 +489,7 @@ impl Ivf {
             );
             scan(kernel, dim, &packed, &self.lists, from, to, |r, s, d| {
                 let st = &mut state[who[r] as usize];
-                if d < st.worst && self.lists.index[s] != NO_MATCH {
+                if d <= st.worst && self.lists.index[s] != NO_MATCH {
                     st.offer(self.lists.class[s], d, self.lists.index[s]);
                 }
             });
@@ -526,4 +530,129 @@ fn check(
         });
     }
     Ok(n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nbnn::ClassIndex;
+
+    /// Integer-valued data: products and sums are exact in f32, ties are real ties.
+    fn int_data(rng: &mut ChaCha8Rng, n: usize, dim: usize, max: u32) -> Vec<f32> {
+        (0..n * dim)
+            .map(|_| rng.random_range(0..=max) as f32)
+            .collect()
+    }
+
+    #[test]
+    fn probing_every_list_is_exact_local_nbnn() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (dim, n, nc, nq, k) = (24, 900, 13, QUERY_BLOCK + 37, 4);
+        let lib = int_data(&mut rng, n, dim, 5);
+        let labels: Vec<u32> = (0..n).map(|_| rng.random_range(0..nc as u32)).collect();
+        let queries = int_data(&mut rng, nq, dim, 5);
+        let exact = ClassIndex::new(dim, &lib, &labels, nc)
+            .unwrap()
+            .nearest_top_k(&queries, k)
+            .unwrap();
+        let ivf = Ivf::train(dim, &lib, &labels, nc, 17, 1).unwrap();
+        assert_eq!(ivf.n_lists(), 17);
+        let all = ivf.nearest_top_k(&queries, k, 17).unwrap();
+        for q in 0..nq {
+            assert_eq!(all.of_query(q), exact.of_query(q), "query {q}");
+            assert_eq!(all.background[q], exact.background[q], "query {q}");
+        }
+        // Fewer probes scan less: never closer than exact, mostly the same best class.
+        let few = ivf.nearest_top_k(&queries, k, 3).unwrap();
+        let mut same = 0;
+        for q in 0..nq {
+            let (a, e) = (few.of_query(q)[0], exact.of_query(q)[0]);
+            assert!(a.dist >= e.dist, "query {q}: {a:?} closer than exact {e:?}");
+            same += usize::from(a.class == e.class);
+        }
+        assert!(same > nq / 2, "{same} of {nq}");
+        assert!(same < nq, "3 of 17 lists cannot always be exact");
+    }
+
+    #[test]
+    fn kernel_distances_match_a_scalar_reference() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let dim = 40;
+        let data: Vec<f32> = (0..50 * dim).map(|_| rng.random::<f32>()).collect();
+        let queries: Vec<f32> = (0..9 * dim).map(|_| rng.random::<f32>()).collect();
+        let ids: Vec<u32> = (0..50).collect();
+        let mut panels = Panels::default();
+        panels.push(dim, &data, &ids, &ids);
+        let mut packed = Packed::default();
+        packed.fill(dim, queries.chunks_exact(dim));
+        let mut seen = vec![f32::NAN; 9 * 50];
+        for kernel in [TileKernel::detect(), TileKernel::portable()] {
+            scan(
+                kernel,
+                dim,
+                &packed,
+                &panels,
+                0,
+                panels.n_panels(),
+                |r, s, d| {
+                    let i = panels.index[s];
+                    if i == NO_MATCH {
+                        assert!(d.is_infinite());
+                    } else {
+                        seen[r * 50 + i as usize] = d;
+                    }
+                },
+            );
+            for (r, q) in queries.chunks_exact(dim).enumerate() {
+                for (i, x) in data.chunks_exact(dim).enumerate() {
+                    let want: f32 = q.iter().zip(x).map(|(a, b)| (a - b) * (a - b)).sum();
+                    let got = seen[r * 50 + i];
+                    assert!((got - want).abs() < 1e-4 * want.max(1.0), "{got} vs {want}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn stored_lists_rebuild_the_same_index_and_bad_ones_are_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (dim, n) = (8, 200);
+        let lib = int_data(&mut rng, n, dim, 9);
+        let labels: Vec<u32> = (0..n).map(|i| (i % 3) as u32).collect();
+        let queries = int_data(&mut rng, 50, dim, 9);
+        let a = Ivf::train(dim, &lib, &labels, 3, 6, 2).unwrap();
+        let b = Ivf::from_lists(
+            dim,
+            &lib,
+            &labels,
+            3,
+            a.centroids().to_vec(),
+            a.list_of().to_vec(),
+        )
+        .unwrap();
+        assert_eq!(
+            a.nearest_top_k(&queries, 2, 2).unwrap(),
+            b.nearest_top_k(&queries, 2, 2).unwrap()
+        );
+        let bad_list = vec![6u32; n];
+        assert!(matches!(
+            Ivf::from_lists(dim, &lib, &labels, 3, a.centroids().to_vec(), bad_list),
+            Err(NnError::Ivf(_))
+        ));
+        assert!(matches!(
+            Ivf::from_lists(
+                dim,
+                &lib,
+                &labels,
+                3,
+                vec![0.0; dim + 1],
+                a.list_of().to_vec()
+            ),
+            Err(NnError::Ivf(_))
+        ));
+        assert!(matches!(
+            a.nearest_top_k(&[1.0; 3], 2, 2),
+            Err(NnError::QueryDim { got: 3, want: 8 })
+        ));
+    }
 }

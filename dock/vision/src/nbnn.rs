@@ -431,6 +431,12 @@ impl TileKernel {
         }
     }
 
+    /// The kernel for CPUs without AVX2 (also what tests compare the detected one with).
+    #[cfg(test)]
+    pub(crate) fn portable() -> Self {
+        Self { avx2: false }
+    }
+
     /// `acc[i][j] = q_i · d_j` for one micro-row of [`TILE_ROWS`] queries packed
     /// dimension-major and one panel.
     #[inline]

@@ -208,6 +208,72 @@ mod tests {
     use crate::library::{BuildParams, TemplateImage};
 
     #[test]
+    fn approximate_and_exact_agree_on_pasted_products() {
+        let templates: Vec<GrayImage> = (0..12).map(|i| texture(60, 80, 40 + i)).collect();
+        let lib = Library::from_images(
+            templates
+                .iter()
+                .enumerate()
+                .map(|(i, t)| {
+                    (
+                        product(i, "d"),
+                        vec![TemplateImage {
+                            image: t.clone(),
+                            mask: None,
+                        }],
+                    )
+                })
+                .collect(),
+            &BuildParams::default(),
+        )
+        .unwrap();
+        assert!(
+            lib.ivf().n_lists() > DEFAULT_PROBES,
+            "the default must not probe all"
+        );
+        let mut frame = texture(240, 200, 98);
+        for (x, y, v) in templates[7].enumerate_pixels() {
+            frame.put_pixel(20 + x, 30 + y, *v);
+        }
+        for (x, y, v) in templates[3].enumerate_pixels() {
+            frame.put_pixel(150 + x, 100 + y, *v);
+        }
+        let exact = Params {
+            bin_sizes: vec![4, 8],
+            matcher: Matcher::Exact,
+            ..Params::default()
+        };
+        let approx = Params {
+            matcher: Matcher::default(),
+            ..exact.clone()
+        };
+        let top2 = |p: &Params| {
+            let c = recognize_frame(&lib, &frame, p).unwrap();
+            let mut labels: Vec<u32> = c[..2].iter().map(|c| c.labels[0].0).collect();
+            labels.sort_unstable();
+            labels
+        };
+        assert_eq!(top2(&exact), vec![3, 7]);
+        assert_eq!(top2(&approx), vec![3, 7]);
+        assert_eq!(
+            classify_image(&lib, &frame, &exact).unwrap().map(|c| c.0),
+            classify_image(&lib, &frame, &approx).unwrap().map(|c| c.0)
+        );
+    }
+
+    #[test]
+    fn matcher_names_parse_and_print() {
+        assert_eq!("exact".parse(), Ok(Matcher::Exact));
+        assert_eq!("ivf".parse(), Ok(Matcher::default()));
+        assert_eq!("ivf:3".parse(), Ok(Matcher::Ivf { probes: 3 }));
+        for bad in ["ivf:0", "ivf:x", "hnsw", "", "exact:2"] {
+            assert!(bad.parse::<Matcher>().is_err(), "{bad}");
+        }
+        let m = Matcher::Ivf { probes: 5 };
+        assert_eq!(m.to_string().parse(), Ok(m));
+    }
+
+    #[test]
     fn pasted_templates_are_found_where_they_were_pasted() {
         let templates: Vec<GrayImage> = (0..4).map(|i| texture(70, 90, 20 + i)).collect();
         let lib = Library::from_images(

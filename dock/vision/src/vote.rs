@@ -103,26 +103,36 @@ impl Heatmap {
     }
 
     /// In-place separable blur with a truncated, unnormalised Gaussian (peak 1, like eq. 3),
-    /// zero outside the grid.
+    /// zero outside the grid. Each pass adds one shifted, scaled copy of whole rows per kernel
+    /// tap, so the inner loops run over contiguous cells and vectorise.
     pub fn blur(&mut self, sigma_cells: f32) {
         let kernel = gaussian_kernel(sigma_cells);
         let r = kernel.len() / 2;
         let (w, h) = (self.width, self.height);
         let mut tmp = vec![0.0f32; w * h];
-        for y in 0..h {
-            let row = &self.cells[y * w..(y + 1) * w];
-            let out = &mut tmp[y * w..(y + 1) * w];
-            for (x, o) in out.iter_mut().enumerate() {
-                let lo = x.saturating_sub(r);
-                let hi = (x + r + 1).min(w);
-                *o = (lo..hi).map(|i| row[i] * kernel[i + r - x]).sum();
+        for (row, out) in self.cells.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+            for (t, &k) in kernel.iter().enumerate() {
+                // out[x] += k · row[x + t − r] where the source is on the grid.
+                let (o0, s0) = if t < r { (r - t, 0) } else { (0, t - r) };
+                if o0 >= w || s0 >= w {
+                    continue;
+                }
+                let n = (w - o0).min(w - s0);
+                for (o, &v) in out[o0..o0 + n].iter_mut().zip(&row[s0..s0 + n]) {
+                    *o += k * v;
+                }
             }
         }
-        for x in 0..w {
-            for y in 0..h {
-                let lo = y.saturating_sub(r);
-                let hi = (y + r + 1).min(h);
-                self.cells[y * w + x] = (lo..hi).map(|i| tmp[i * w + x] * kernel[i + r - y]).sum();
+        self.cells.fill(0.0);
+        for y in 0..h {
+            let lo = y.saturating_sub(r);
+            let hi = (y + r + 1).min(h);
+            let out = &mut self.cells[y * w..(y + 1) * w];
+            for i in lo..hi {
+                let k = kernel[i + r - y];
+                for (o, &v) in out.iter_mut().zip(&tmp[i * w..(i + 1) * w]) {
+                    *o += k * v;
+                }
             }
         }
     }
