@@ -18,6 +18,10 @@ pub enum LibraryCommand {
         /// Seed of the per-product descriptor selection.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Lists of the inverted file the approximate matcher scans (0 = about the square root
+        /// of the descriptor count).
+        #[arg(long, default_value_t = 0)]
+        ivf_lists: usize,
     },
 }
 
@@ -28,21 +32,24 @@ pub fn run(command: LibraryCommand) -> anyhow::Result<()> {
             out,
             max_per_product,
             seed,
+            ivf_lists,
         } => {
             let params = BuildParams {
                 max_per_product,
                 seed,
+                ivf_lists,
                 ..BuildParams::default()
             };
             let lib = Library::build(&source, &params)
                 .with_context(|| format!("building a library from {}", source.display()))?;
             lib.save(&out)?;
             println!(
-                "{}: {} products, {} templates, {} descriptors",
+                "{}: {} products, {} templates, {} descriptors, {} IVF lists",
                 out.display(),
                 lib.products.len(),
                 lib.templates.len(),
-                lib.len()
+                lib.len(),
+                lib.ivf().n_lists()
             );
             Ok(())
         }

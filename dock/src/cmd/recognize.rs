@@ -4,7 +4,7 @@ use anyhow::Context;
 use std::io::Write;
 use std::path::PathBuf;
 use vision::library::Library;
-use vision::recognize::{classify_image, Params};
+use vision::recognize::{classify_image, Matcher, Params};
 
 #[derive(clap::Args)]
 pub struct RecognizeArgs {
@@ -13,6 +13,10 @@ pub struct RecognizeArgs {
     /// One JSON object per image: image, product, department, score.
     #[arg(long)]
     json: bool,
+    /// Descriptor matching: `exact` (every descriptor of every product, the reference) or
+    /// `ivf` / `ivf:PROBES` (the library's inverted file, scanning PROBES lists; the default).
+    #[arg(long, default_value_t = Matcher::default())]
+    matcher: Matcher,
     #[arg(required = true)]
     images: Vec<PathBuf>,
 }
@@ -20,7 +24,10 @@ pub struct RecognizeArgs {
 pub fn run(args: RecognizeArgs) -> anyhow::Result<()> {
     let lib = Library::load(&args.library)
         .with_context(|| format!("loading the library {}", args.library.display()))?;
-    let params = Params::default();
+    let params = Params {
+        matcher: args.matcher,
+        ..Params::default()
+    };
     let mut out = std::io::stdout().lock();
     for path in &args.images {
         let img = image::open(path)

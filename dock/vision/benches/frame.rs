@@ -76,7 +76,22 @@ fn frame(
     (img, truth)
 }
 
+/// This process's user + system CPU seconds (Linux, 100 ticks/s), 0 elsewhere: on a shared
+/// machine CPU seconds ÷ 2 estimates the wall time on an idle 2-core one.
+fn cpu_secs() -> f64 {
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let rest = s.rsplit_once(')')?.1;
+            let f: Vec<&str> = rest.split_whitespace().collect();
+            let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+            Some(ticks / 100.0)
+        })
+        .unwrap_or(0.0)
+}
+
 struct Run {
+    cpu: f64,
     nn: f64,
     voting: f64,
     best: Vec<u32>,
@@ -91,6 +106,7 @@ fn run(
     params: &Params,
     matcher: Matcher,
 ) -> Result<Run, Box<dyn std::error::Error + Send + Sync>> {
+    let c0 = cpu_secs();
     let t = Instant::now();
     let top = match_descriptors(lib, q, params.top_k, matcher)?;
     let t1 = Instant::now();
@@ -98,6 +114,7 @@ fn run(
     let sizes = lib.mean_template_size();
     let cands = candidates(&v, size, &params.vote, |c| sizes[c as usize])?;
     Ok(Run {
+        cpu: cpu_secs() - c0,
         nn: (t1 - t).as_secs_f64(),
         voting: t1.elapsed().as_secs_f64(),
         best: (0..kps.len()).map(|i| top.of_query(i)[0].class).collect(),
@@ -198,10 +215,11 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             let a = pool.install(|| run(&lib, &q, &kps, (w, h), &params, approx))?;
             let line = |name: &str, r: &Run| {
                 format!(
-                    "  {name:<7} {:.3} s/frame (NN {:.3}, voting+peaks {:.3}), {} candidates, true-product recall {:.2}",
+                    "  {name:<7} {:.3} s/frame (NN {:.3}, voting+peaks {:.3}; NN+voting {:.2} CPU s), {} candidates, true-product recall {:.2}",
                     sift + r.nn + r.voting,
                     r.nn,
                     r.voting,
+                    r.cpu,
                     r.cands.len(),
                     recall(&r.cands, &truth)
                 )
