@@ -8,6 +8,58 @@ use crate::library::Library;
 use crate::nbnn::{NnError, TopK, NO_MATCH};
 use crate::vote::{candidates, Candidate, Vote, VoteError, VoteParams};
 use image::GrayImage;
+use std::str::FromStr;
+
+/// How frame descriptors find their nearest classes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Matcher {
+    /// Every descriptor of every product (the reference).
+    Exact,
+    /// Local NBNN over the library's inverted file, scanning the lists of the `probes`
+    /// nearest centroids.
+    Ivf { probes: usize },
+}
+
+/// Probes of the default approximate matcher.
+pub const DEFAULT_PROBES: usize = 8;
+
+impl Default for Matcher {
+    fn default() -> Self {
+        Matcher::Ivf {
+            probes: DEFAULT_PROBES,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+#[error("matcher {0:?}: expected `exact` or `ivf` / `ivf:PROBES` (PROBES ≥ 1)")]
+pub struct BadMatcher(String);
+
+impl FromStr for Matcher {
+    type Err = BadMatcher;
+    /// `exact`, `ivf` (default probes) or `ivf:PROBES`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || BadMatcher(s.to_string());
+        match s.split_once(':') {
+            None if s == "exact" => Ok(Matcher::Exact),
+            None if s == "ivf" => Ok(Matcher::default()),
+            Some(("ivf", p)) => match p.parse::<usize>() {
+                Ok(probes) if probes >= 1 => Ok(Matcher::Ivf { probes }),
+                _ => Err(bad()),
+            },
+            _ => Err(bad()),
+        }
+    }
+}
+
+impl std::fmt::Display for Matcher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Matcher::Exact => write!(f, "exact"),
+            Matcher::Ivf { probes } => write!(f, "ivf:{probes}"),
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct Params {
@@ -20,6 +72,7 @@ pub struct Params {
     /// background its votes are weighted against.
     pub top_k: usize,
     pub vote: VoteParams,
+    pub matcher: Matcher,
 }
 
 impl Default for Params {
@@ -29,6 +82,7 @@ impl Default for Params {
             bin_sizes: vec![4, 6, 8],
             top_k: 10,
             vote: VoteParams::default(),
+            matcher: Matcher::default(),
         }
     }
 }
@@ -104,6 +158,20 @@ pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
     out
 }
 
+/// The `top_k` nearest products of each descriptor (row-major `n × lib.dim`) with the matcher
+/// `matcher` selects.
+pub fn match_descriptors(
+    lib: &Library,
+    descriptors: &[f32],
+    top_k: usize,
+    matcher: Matcher,
+) -> Result<TopK, NnError> {
+    match matcher {
+        Matcher::Exact => lib.index().nearest_top_k(descriptors, top_k),
+        Matcher::Ivf { probes } => lib.ivf().nearest_top_k(descriptors, top_k, probes),
+    }
+}
+
 /// Product candidates in one frame, strongest first.
 pub fn recognize_frame(
     lib: &Library,
@@ -111,7 +179,7 @@ pub fn recognize_frame(
     params: &Params,
 ) -> Result<Vec<Candidate>, RecognizeError> {
     let (data, kps) = describe(img, params.step, &params.bin_sizes)?;
-    let top = lib.index().nearest_top_k(&data, params.top_k)?;
+    let top = match_descriptors(lib, &data, params.top_k, params.matcher)?;
     let v = votes(lib, &top, &kps);
     let sizes = lib.mean_template_size();
     Ok(candidates(
@@ -138,6 +206,72 @@ mod tests {
     use super::*;
     use crate::library::tests::{product, texture};
     use crate::library::{BuildParams, TemplateImage};
+
+    #[test]
+    fn approximate_and_exact_agree_on_pasted_products() {
+        let templates: Vec<GrayImage> = (0..12).map(|i| texture(60, 80, 40 + i)).collect();
+        let lib = Library::from_images(
+            templates
+                .iter()
+                .enumerate()
+                .map(|(i, t)| {
+                    (
+                        product(i, "d"),
+                        vec![TemplateImage {
+                            image: t.clone(),
+                            mask: None,
+                        }],
+                    )
+                })
+                .collect(),
+            &BuildParams::default(),
+        )
+        .unwrap();
+        assert!(
+            lib.ivf().n_lists() > DEFAULT_PROBES,
+            "the default must not probe all"
+        );
+        let mut frame = texture(240, 200, 98);
+        for (x, y, v) in templates[7].enumerate_pixels() {
+            frame.put_pixel(20 + x, 30 + y, *v);
+        }
+        for (x, y, v) in templates[3].enumerate_pixels() {
+            frame.put_pixel(150 + x, 100 + y, *v);
+        }
+        let exact = Params {
+            bin_sizes: vec![4, 8],
+            matcher: Matcher::Exact,
+            ..Params::default()
+        };
+        let approx = Params {
+            matcher: Matcher::default(),
+            ..exact.clone()
+        };
+        let top2 = |p: &Params| {
+            let c = recognize_frame(&lib, &frame, p).unwrap();
+            let mut labels: Vec<u32> = c[..2].iter().map(|c| c.labels[0].0).collect();
+            labels.sort_unstable();
+            labels
+        };
+        assert_eq!(top2(&exact), vec![3, 7]);
+        assert_eq!(top2(&approx), vec![3, 7]);
+        assert_eq!(
+            classify_image(&lib, &frame, &exact).unwrap().map(|c| c.0),
+            classify_image(&lib, &frame, &approx).unwrap().map(|c| c.0)
+        );
+    }
+
+    #[test]
+    fn matcher_names_parse_and_print() {
+        assert_eq!("exact".parse(), Ok(Matcher::Exact));
+        assert_eq!("ivf".parse(), Ok(Matcher::default()));
+        assert_eq!("ivf:3".parse(), Ok(Matcher::Ivf { probes: 3 }));
+        for bad in ["ivf:0", "ivf:x", "hnsw", "", "exact:2"] {
+            assert!(bad.parse::<Matcher>().is_err(), "{bad}");
+        }
+        let m = Matcher::Ivf { probes: 5 };
+        assert_eq!(m.to_string().parse(), Ok(m));
+    }
 
     #[test]
     fn pasted_templates_are_found_where_they_were_pasted() {
