@@ -28,6 +28,11 @@ enum Command {
         #[command(subcommand)]
         command: RobotCommand,
     },
+    /// Manage store profiles (map, tour, shelf sides, catalog, library).
+    Store {
+        #[command(subcommand)]
+        command: StoreCommand,
+    },
     #[command(flatten)]
     Tools(crate::cmd::Command),
 }
@@ -66,6 +71,34 @@ enum RobotCommand {
     },
 }
 
+#[derive(Subcommand)]
+enum StoreCommand {
+    /// Check and copy what processing a store's runs needs into DIR/stores/STORE/.
+    Add {
+        /// The store id the robot's run-log header names.
+        store: String,
+        #[arg(long, default_value = "dock-data")]
+        data: PathBuf,
+        /// The store map's YAML (ROS map_server format).
+        #[arg(long)]
+        map: PathBuf,
+        /// The plan folder with tour.json and sides.json (`robot plan --out`).
+        #[arg(long)]
+        plan: PathBuf,
+        /// The product catalog (folder or catalog.json).
+        #[arg(long)]
+        catalog: PathBuf,
+        /// A template library built from that catalog (built now when absent).
+        #[arg(long)]
+        library: Option<PathBuf>,
+    },
+    /// List the stores.
+    List {
+        #[arg(long, default_value = "dock-data")]
+        data: PathBuf,
+    },
+}
+
 fn seconds(v: f64, what: &str) -> anyhow::Result<Duration> {
     Duration::try_from_secs_f64(v).with_context(|| format!("--{what} {v}: not a duration"))
 }
@@ -84,6 +117,48 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         } => {
             let token = dock::auth::add_robot(&open(&data)?, &name)?;
             println!("robot {name} added; its token (shown only now):\n{token}");
+            Ok(())
+        }
+        Command::Store {
+            command:
+                StoreCommand::Add {
+                    store,
+                    data,
+                    map,
+                    plan,
+                    catalog,
+                    library,
+                },
+        } => {
+            let info = dock::store::add_store(
+                &open(&data)?,
+                &data,
+                &store,
+                &dock::store::StoreSource {
+                    map: &map,
+                    plan: &plan,
+                    catalog: &catalog,
+                    library: library.as_deref(),
+                },
+            )?;
+            println!(
+                "store {} added: {} products, {} shelf sides, in {}",
+                info.name,
+                info.products,
+                info.sides,
+                data.join(&info.dir).display()
+            );
+            Ok(())
+        }
+        Command::Store {
+            command: StoreCommand::List { data },
+        } => {
+            for s in dock::store::list_stores(&open(&data)?)? {
+                println!(
+                    "{}\t{} products\t{} sides\tadded {} ms",
+                    s.name, s.products, s.sides, s.created_ms
+                );
+            }
             Ok(())
         }
         Command::Robot {
@@ -108,15 +183,7 @@ fn serve(a: ServeArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("listening on {}", a.listen))?;
         println!("listening on {}", listener.local_addr()?);
-        // Recognition jobs are queued by ingestion and wait for the recognition handler.
-        let data_dir = a.data.clone();
-        let ingest_config = dock::ingest::IngestConfig::default();
-        let registry = dock::jobs::Registry::new().register(
-            dock::jobs::ingest::INGEST,
-            dock::jobs::ingest::handler(move |input| {
-                dock::ingest::ingest_segment(input, &data_dir, &ingest_config)
-            }),
-        );
+        let registry = server::processing_registry(&a.data, config.pool.retry.max_attempts);
         server::serve(listener, config, registry, server::shutdown_signal()).await?;
         Ok(())
     })

@@ -176,11 +176,26 @@ pub fn ingest_segment(
     let mut poses: Vec<PoseEstimate> = Vec::new();
     let mut scans: Vec<Scan> = Vec::new();
     let mut frames: Vec<CameraFrame> = Vec::new();
+    let mut run = RunFacts {
+        segment_index: contents.header.segment_index,
+        header: None,
+        last: false,
+    };
     for (_, r) in contents.records {
         match r {
             Record::PoseEstimate(p) => poses.push(p),
             Record::Scan(s) => scans.push(s),
             Record::CameraFrame(f) => frames.push(f),
+            Record::Header(h) => {
+                let calibration = Calibration {
+                    camera: h.camera,
+                    laser: h.laser,
+                };
+                let json = serde_json::to_string(&calibration)
+                    .map_err(|e| format!("{}: calibration: {e}", input.path.display()))?;
+                run.header = Some((h.store_id.clone(), json));
+            }
+            Record::End(_) => run.last = true,
             _ => {}
         }
     }
@@ -209,8 +224,48 @@ pub fn ingest_segment(
     let segment_id = input.segment_id;
     let attempts = config.recognize_attempts;
     Ok(Box::new(move |tx: &Transaction<'_>| {
-        write_rows(tx, segment_id, &out, &scans, attempts)
+        write_rows(tx, segment_id, &out, &scans, attempts)?;
+        let run_id = record_run_facts(tx, segment_id, &run)?;
+        crate::jobs::semantic::queue_if_ready(tx, run_id, attempts)
     }))
+}
+
+/// The camera calibration and laser mounting of a run, from its log header: what projecting
+/// its detections needs (`runs.calibration_json`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Calibration {
+    pub camera: shared::camera::CameraCalibration,
+    pub laser: shared::runlog::LaserMount,
+}
+
+/// What a segment tells about its run: its place in the log, the header (store id and
+/// calibration, in the first segment) and whether it is the last (it holds the `End` record).
+struct RunFacts {
+    segment_index: u32,
+    header: Option<(String, String)>,
+    last: bool,
+}
+
+/// Records the run facts; returns the run's row id.
+fn record_run_facts(tx: &Transaction<'_>, segment_id: i64, f: &RunFacts) -> Result<i64, DbError> {
+    let run_id: i64 = tx.query_row(
+        "UPDATE segments SET log_index = ?2 WHERE id = ?1 RETURNING run_id",
+        (segment_id, f.segment_index),
+        |r| r.get(0),
+    )?;
+    if let Some((store, calibration)) = &f.header {
+        tx.execute(
+            "UPDATE runs SET store = ?2, calibration_json = ?3 WHERE id = ?1",
+            (run_id, store, calibration),
+        )?;
+    }
+    if f.last {
+        tx.execute(
+            "UPDATE runs SET last_segment_index = ?2 WHERE id = ?1",
+            (run_id, f.segment_index),
+        )?;
+    }
+    Ok(run_id)
 }
 
 fn to_i64(v: u64) -> i64 {

@@ -9,4 +9,5 @@ pub mod ingest;
 pub mod jobs;
 pub mod openapi;
 pub mod server;
+pub mod store;
 pub mod upload;

@@ -4,7 +4,7 @@ use axum::Json;
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
-use crate::api::{frames, views};
+use crate::api::{frames, results, views};
 use crate::upload::routes;
 
 struct BearerAuth;
@@ -25,12 +25,14 @@ impl Modify for BearerAuth {
     info(title = "dock", description = "Run-log uploads and the dock's job queue."),
     paths(
         routes::create, routes::status, routes::offset, routes::append,
-        views::robots, views::runs, views::run_segments, views::segments, views::jobs, views::job,
+        views::robots, views::runs, views::run, views::run_segments, views::segments, views::jobs, views::job,
         frames::run_frames, frames::frame_image,
+        results::semantic, results::sections_csv, results::semantic_map_png,
     ),
     modifiers(&BearerAuth),
     tags((name = "uploads", description = "Resumable segment upload (docs/upload-protocol.md)"),
-         (name = "views", description = "Read-only views"))
+         (name = "views", description = "Read-only views"),
+         (name = "results", description = "A processed run's semantic map and exports"))
 )]
 pub struct ApiDoc;
 

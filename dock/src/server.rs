@@ -47,6 +47,30 @@ pub fn db_path(data_dir: &Path) -> PathBuf {
     data_dir.join("dock.sqlite")
 }
 
+/// The job handlers of a processing dock: ingestion, recognition and the semantic map, the
+/// last two sharing one cache of store profiles. `attempts` is the queue's attempt count for
+/// the jobs they queue.
+pub fn processing_registry(data_dir: &Path, attempts: u32) -> Registry {
+    use crate::ingest::{ingest_segment, IngestConfig};
+    use crate::jobs::{ingest, recognize, semantic};
+    let profiles = Arc::new(crate::store::ProfileCache::default());
+    let dir = data_dir.to_path_buf();
+    let config = IngestConfig {
+        recognize_attempts: attempts,
+        ..IngestConfig::default()
+    };
+    Registry::new()
+        .register(
+            ingest::INGEST,
+            ingest::handler(move |input| ingest_segment(input, &dir, &config)),
+        )
+        .register(
+            recognize::RECOGNIZE,
+            recognize::Recognizer::new(profiles.clone(), attempts),
+        )
+        .register(semantic::SEMANTIC, semantic::SemanticMapper::new(profiles))
+}
+
 /// Serves on `listener` and runs `registry`'s jobs until `shutdown` completes, then drains for at
 /// most the configured deadline.
 pub async fn serve(

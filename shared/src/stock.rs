@@ -162,6 +162,47 @@ impl ShelfSide {
     }
 }
 
+/// A tour segment names a shelf the plan does not have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "std", derive(thiserror::Error))]
+#[cfg_attr(
+    feature = "std",
+    error("the tour photographs shelf {shelf} side {side}, but the plan has {shelves} shelves")
+)]
+pub struct UnknownSide {
+    pub shelf: usize,
+    pub side: usize,
+    pub shelves: usize,
+}
+
+/// The sides a tour photographs (each once, sorted by shelf and side) with their faces taken
+/// from the plan's counter-clockwise shelf boxes: what `sides.json` holds next to `tour.json`.
+pub fn tour_sides(
+    tour: &crate::tour::Tour,
+    boxes: &[[Point2; 4]],
+) -> Result<Vec<ShelfSide>, UnknownSide> {
+    let mut out: Vec<ShelfSide> = Vec::new();
+    for s in &tour.segments {
+        let c = boxes
+            .get(s.shelf)
+            .filter(|_| s.side < 4)
+            .ok_or(UnknownSide {
+                shelf: s.shelf,
+                side: s.side,
+                shelves: boxes.len(),
+            })?;
+        out.push(ShelfSide {
+            shelf: s.shelf,
+            side: s.side,
+            start: c[s.side],
+            end: c[(s.side + 1) % 4],
+        });
+    }
+    out.sort_by_key(|s| (s.shelf, s.side));
+    out.dedup_by_key(|s| (s.shelf, s.side));
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -220,5 +261,54 @@ mod tests {
         assert!(a.continues_into(&b));
         assert!(!b.continues_into(&a));
         assert!(!a.continues_into(&ShelfSide { shelf: 3, ..b }));
+    }
+
+    #[test]
+    fn a_tours_sides_come_once_each_from_the_shelf_boxes() {
+        use crate::tour::{SegmentMode, Tour, TourSegment, TOUR_FORMAT_VERSION};
+        let seg = |shelf, side| TourSegment {
+            shelf,
+            side,
+            points: vec![],
+            length_m: 0.0,
+        };
+        let boxes = [[
+            Point2::new(0.0, 0.0),
+            Point2::new(2.0, 0.0),
+            Point2::new(2.0, 1.0),
+            Point2::new(0.0, 1.0),
+        ]];
+        let mut tour = Tour {
+            version: TOUR_FORMAT_VERSION,
+            map: "m.yaml".into(),
+            mode: SegmentMode::Line,
+            dock: Default::default(),
+            offset_m: 0.61,
+            spacing_m: 0.3,
+            robot_radius_m: 0.25,
+            segments: vec![seg(0, 3), seg(0, 0), seg(0, 3)],
+            connections: vec![],
+            waypoints: vec![],
+            shelf_length_m: 0.0,
+            connection_length_m: 0.0,
+            total_length_m: 0.0,
+        };
+        let sides = tour_sides(&tour, &boxes).unwrap();
+        assert_eq!(sides.len(), 2);
+        assert_eq!((sides[0].side, sides[0].end), (0, Point2::new(2.0, 0.0)));
+        // Side 3 closes the box: corner 3 back to corner 0.
+        assert_eq!(
+            (sides[1].start, sides[1].end),
+            (Point2::new(0.0, 1.0), Point2::new(0.0, 0.0))
+        );
+        tour.segments.push(seg(1, 0));
+        assert_eq!(
+            tour_sides(&tour, &boxes),
+            Err(UnknownSide {
+                shelf: 1,
+                side: 0,
+                shelves: 1
+            })
+        );
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod frames;
+pub mod results;
 pub mod views;
 
 use std::collections::HashMap;
@@ -101,6 +102,13 @@ pub fn router(state: Arc<AppState>) -> Router {
         )
         .route("/api/v1/robots", get(views::robots))
         .route("/api/v1/runs", get(views::runs))
+        .route("/api/v1/runs/{id}", get(views::run))
+        .route("/api/v1/runs/{id}/semantic", get(results::semantic))
+        .route("/api/v1/runs/{id}/sections.csv", get(results::sections_csv))
+        .route(
+            "/api/v1/runs/{id}/semantic_map.png",
+            get(results::semantic_map_png),
+        )
         .route("/api/v1/runs/{id}/segments", get(views::run_segments))
         .route("/api/v1/runs/{id}/frames", get(frames::run_frames))
         .route("/api/v1/frames/{id}/image", get(frames::frame_image))

@@ -1,5 +1,6 @@
-//! `dock eval RESULT.json --truth stock.json [--catalog DIR] [--json]`: the paper's evaluation
-//! figures for one run's semantic map.
+//! `dock eval RESULT.json --truth stock.json [--catalog DIR] [--json]`, or
+//! `dock eval --data DIR --run ID --truth stock.json`: the paper's evaluation figures for one
+//! run's semantic map (a file, or the one the dock's semantic job wrote for a run).
 
 use anyhow::{bail, Context, Result};
 use semantic::eval::{evaluate, Evaluation};
@@ -10,8 +11,15 @@ use std::path::{Path, PathBuf};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// The run's semantic map result (RESULT.json).
-    pub result: PathBuf,
+    /// The run's semantic map result (RESULT.json); or give --data and --run.
+    #[arg(required_unless_present = "run", conflicts_with_all = ["data", "run"])]
+    pub result: Option<PathBuf>,
+    /// The dock's data directory (with --run).
+    #[arg(long, requires = "run")]
+    pub data: Option<PathBuf>,
+    /// A processed run of that dock: its id, or its name when that is unique.
+    #[arg(long, requires = "data")]
+    pub run: Option<String>,
     /// The stocked store's ground truth (stock.json).
     #[arg(long)]
     pub truth: PathBuf,
@@ -29,7 +37,12 @@ pub fn run(args: Args) -> Result<()> {
 }
 
 fn report(args: &Args) -> Result<String> {
-    let e = figures(&args.result, &args.truth, args.catalog.as_deref())?;
+    let result = match (&args.result, &args.data, &args.run) {
+        (Some(r), _, _) => r.clone(),
+        (None, Some(d), Some(run)) => dock::jobs::semantic::result_of_run(d, run)?,
+        _ => bail!("give RESULT.json, or --data DIR and --run ID"),
+    };
+    let e = figures(&result, &args.truth, args.catalog.as_deref())?;
     if args.json {
         Ok(format!("{}\n", serde_json::to_string(&e)?))
     } else {
@@ -126,7 +139,9 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let (result, truth) = write_case(dir.path());
         let mut args = Args {
-            result: result.clone(),
+            result: Some(result.clone()),
+            data: None,
+            run: None,
             truth: truth.clone(),
             catalog: None,
             json: true,
@@ -148,7 +163,12 @@ mod tests {
         std::fs::write(&truth, "{}").unwrap();
         let err = report(&args).unwrap_err().to_string();
         assert!(err.contains("not a stocking"), "{err}");
-        args.result = dir.path().join("missing.json");
+        args.result = Some(dir.path().join("missing.json"));
         assert!(report(&args).is_err());
+        args.result = None;
+        args.data = Some(dir.path().to_path_buf());
+        args.run = Some("7".into());
+        let err = report(&args).unwrap_err().to_string();
+        assert!(err.contains("no dock database"), "{err}");
     }
 }

@@ -86,6 +86,75 @@ const MIGRATIONS: &[&str] = &[
         scan_id INTEGER REFERENCES scans(id),
         UNIQUE (segment_id, seq)
     );",
+    // 3 (branch `process`): store profiles; what ingestion learns of a run from its log (store,
+    // calibration, how many segments it has); each job's run (set from its payload by a trigger,
+    // so the queue code stays generic); recognition results; the semantic map's rows.
+    "CREATE TABLE stores (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL UNIQUE,
+        dir TEXT NOT NULL,
+        products INTEGER NOT NULL,
+        sides INTEGER NOT NULL,
+        created_ms INTEGER NOT NULL
+    );
+    ALTER TABLE runs ADD COLUMN store TEXT;
+    ALTER TABLE runs ADD COLUMN calibration_json TEXT;
+    ALTER TABLE runs ADD COLUMN last_segment_index INTEGER;
+    ALTER TABLE segments ADD COLUMN log_index INTEGER;
+    ALTER TABLE jobs ADD COLUMN run_id INTEGER;
+    CREATE TRIGGER jobs_run_id AFTER INSERT ON jobs WHEN NEW.run_id IS NULL
+    BEGIN
+        UPDATE jobs SET run_id = CASE NEW.kind
+            WHEN 'ingest' THEN (SELECT run_id FROM segments
+                                WHERE id = json_extract(NEW.payload, '$.segment_id'))
+            WHEN 'recognize' THEN (SELECT s.run_id FROM frames f JOIN segments s ON s.id = f.segment_id
+                                   WHERE f.id = json_extract(NEW.payload, '$.frame_id'))
+            WHEN 'semantic' THEN json_extract(NEW.payload, '$.run_id')
+        END
+        WHERE id = NEW.id;
+    END;
+    UPDATE jobs SET run_id = CASE kind
+        WHEN 'ingest' THEN (SELECT run_id FROM segments WHERE id = json_extract(jobs.payload, '$.segment_id'))
+        WHEN 'recognize' THEN (SELECT s.run_id FROM frames f JOIN segments s ON s.id = f.segment_id
+                               WHERE f.id = json_extract(jobs.payload, '$.frame_id'))
+    END;
+    CREATE INDEX jobs_by_run ON jobs (run_id, kind, state);
+    CREATE TABLE detections (
+        id INTEGER PRIMARY KEY,
+        frame_id INTEGER NOT NULL REFERENCES frames(id),
+        k INTEGER NOT NULL,
+        run_id INTEGER NOT NULL REFERENCES runs(id),
+        upc TEXT NOT NULL,
+        labels_json TEXT NOT NULL,
+        score REAL NOT NULL,
+        bbox_x REAL NOT NULL, bbox_y REAL NOT NULL, bbox_w REAL NOT NULL, bbox_h REAL NOT NULL,
+        side_index INTEGER, shelf INTEGER, side INTEGER,
+        along_m REAL, height_m REAL,
+        map_x REAL, map_y REAL,
+        unplaced TEXT,
+        UNIQUE (frame_id, k)
+    );
+    CREATE INDEX detections_by_run ON detections (run_id);
+    CREATE TABLE sections (
+        run_id INTEGER NOT NULL REFERENCES runs(id),
+        k INTEGER NOT NULL,
+        shelf INTEGER NOT NULL, side INTEGER NOT NULL,
+        department TEXT NOT NULL,
+        start_m REAL NOT NULL, end_m REAL NOT NULL, length_m REAL NOT NULL,
+        PRIMARY KEY (run_id, k)
+    );
+    CREATE TABLE objects (
+        run_id INTEGER NOT NULL REFERENCES runs(id),
+        k INTEGER NOT NULL,
+        shelf INTEGER NOT NULL, side INTEGER NOT NULL,
+        along_m REAL NOT NULL, height_m REAL NOT NULL,
+        upc TEXT, initial_upc TEXT NOT NULL,
+        department TEXT NOT NULL,
+        confidence REAL NOT NULL,
+        sightings INTEGER NOT NULL,
+        evidence_json TEXT NOT NULL,
+        PRIMARY KEY (run_id, k)
+    );",
 ];
 
 /// The version this build brings a database to.

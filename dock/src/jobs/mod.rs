@@ -3,6 +3,8 @@
 
 pub mod ingest;
 pub mod queue;
+pub mod recognize;
+pub mod semantic;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

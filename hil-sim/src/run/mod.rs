@@ -15,6 +15,7 @@ use crate::world::people::{Crowd, CrowdParams};
 use crate::world::store::{World, WorldParams};
 use anyhow::{Context, Result};
 use robot::plan::planner::{Maps, PlanParams, Planner};
+use robot::plan::shelves::extract_shelves;
 use serde::Serialize;
 use shared::geometry::{Point2, Pose2};
 use shared::map::OccupancyGrid;
@@ -199,6 +200,13 @@ pub fn map_and_tour(cfg: &RunConfig) -> Result<(OccupancyGrid, Tour)> {
                 .with_context(|| format!("cannot create {}", dir.display()))?;
             let path = dir.join("tour.json");
             std::fs::write(&path, serde_json::to_string_pretty(&tour)? + "\n")
+                .with_context(|| format!("cannot write {}", path.display()))?;
+            // The photographed faces, as `robot plan` writes them, for `dock store add`.
+            let shelves = extract_shelves(&map.grid, &PlanParams::default().shelves);
+            let boxes: Vec<[Point2; 4]> = shelves.iter().map(|s| s.corners).collect();
+            let sides = shared::stock::tour_sides(&tour, &boxes)?;
+            let path = dir.join("sides.json");
+            std::fs::write(&path, serde_json::to_string_pretty(&sides)? + "\n")
                 .with_context(|| format!("cannot write {}", path.display()))?;
             tour
         }

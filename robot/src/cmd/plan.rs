@@ -101,6 +101,12 @@ pub fn run(a: Args) -> Result<()> {
     let tour_path = a.out.join("tour.json");
     std::fs::write(&tour_path, serde_json::to_string_pretty(&chosen.tour)?)
         .with_context(|| format!("writing {}", tour_path.display()))?;
+    // The faces the tour photographs, for the dock's store profile (`dock store add`).
+    let boxes: Vec<[Point2; 4]> = planner.shelves().iter().map(|s| s.corners).collect();
+    let sides = shared::stock::tour_sides(&chosen.tour, &boxes)?;
+    let sides_path = a.out.join("sides.json");
+    std::fs::write(&sides_path, serde_json::to_string_pretty(&sides)?)
+        .with_context(|| format!("writing {}", sides_path.display()))?;
 
     for p in [&line, &contour] {
         let path = a.out.join(format!("{}.atsp", p.mode.as_str()));
@@ -110,7 +116,6 @@ pub fn run(a: Args) -> Result<()> {
         )
         .with_context(|| format!("writing {}", path.display()))?;
     }
-    let boxes: Vec<[Point2; 4]> = planner.shelves().iter().map(|s| s.corners).collect();
     let seg_lines: Vec<&[Point2]> = chosen.tour.segments.iter().map(|s| &s.points[..]).collect();
     let con_lines: Vec<&[Point2]> = chosen
         .tour

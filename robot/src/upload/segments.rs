@@ -5,7 +5,11 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
+use shared::runlog::{decode_segment_header, MAX_RUN_ID_BYTES};
 use shared::upload::{to_hex, valid_name};
+
+/// Bytes that hold any segment header (fixed part and the longest run id).
+const HEADER_PREFIX: usize = 16 + MAX_RUN_ID_BYTES;
 
 /// Extension of finished segments (unfinished ones are temporary files with another name).
 pub const SEGMENT_EXTENSION: &str = "rlog";
@@ -29,7 +33,7 @@ pub enum SegmentError {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Segment {
     pub path: PathBuf,
-    /// The directory's name.
+    /// The run id of the segment header (the directory's name for other files).
     pub run_id: String,
     /// The file's stem.
     pub segment_id: String,
@@ -58,24 +62,34 @@ fn name_of(
 }
 
 impl Segment {
-    /// Reads a segment's size and SHA-256; the run id is the name of its directory.
+    /// Reads a segment's size and SHA-256. The run id is the one in the run-log segment header,
+    /// so the dock names the run as its log does; a file without one (not a run-log segment) is
+    /// named after its directory.
     pub fn describe(path: &Path) -> Result<Segment, SegmentError> {
         let io = |e| SegmentError::Io(path.to_path_buf(), e);
         let abs = std::path::absolute(path).map_err(io)?;
         let segment_id = name_of(path, "segment id", abs.file_stem())?;
-        let run_id = name_of(path, "run id", abs.parent().and_then(Path::file_name))?;
         let mut f = File::open(path).map_err(io)?;
         let mut h = Sha256::new();
         let mut buf = vec![0u8; 1 << 20];
         let mut size = 0u64;
+        let mut first: Vec<u8> = Vec::new();
         loop {
             let n = f.read(&mut buf).map_err(io)?;
             if n == 0 {
                 break;
             }
+            if first.len() < HEADER_PREFIX {
+                let take = n.min(HEADER_PREFIX - first.len());
+                first.extend_from_slice(&buf[..take]);
+            }
             h.update(&buf[..n]);
             size += n as u64;
         }
+        let run_id = match decode_segment_header(&first) {
+            Ok(header) => name_of(path, "run id", Some(std::ffi::OsStr::new(&header.run_id)))?,
+            Err(_) => name_of(path, "run id", abs.parent().and_then(Path::file_name))?,
+        };
         Ok(Segment {
             path: path.to_path_buf(),
             run_id,
@@ -146,6 +160,16 @@ mod tests {
             s.sha256,
             "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
         );
+        // A real segment is named by the run id in its header, wherever it lies.
+        let header = shared::runlog::encode_segment_header(&shared::runlog::SegmentHeader {
+            format_version: shared::runlog::FORMAT_VERSION,
+            segment_index: 0,
+            run_id: "2026-12-14T10-00-00".into(),
+        })
+        .unwrap();
+        std::fs::write(run.join("s3.rlog"), &header).unwrap();
+        let s = Segment::describe(&run.join("s3.rlog")).unwrap();
+        assert_eq!(s.run_id, "2026-12-14T10-00-00");
         let bad = dir.path().join("bad run");
         std::fs::create_dir(&bad).unwrap();
         std::fs::write(bad.join("s.rlog"), b"x").unwrap();

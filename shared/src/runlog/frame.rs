@@ -120,7 +120,9 @@ pub fn encode_segment_header(h: &SegmentHeader) -> Result<Vec<u8>, FrameError> {
     Ok(out)
 }
 
-fn decode_segment_header(bytes: &[u8]) -> Result<SegmentHeader, FrameError> {
+/// The segment header at the start of `bytes` (a file's first bytes suffice: uploaders name a
+/// segment's run from it without reading the records).
+pub fn decode_segment_header(bytes: &[u8]) -> Result<SegmentHeader, FrameError> {
     let fixed = bytes.get(..16).ok_or_else(|| {
         if bytes.len() >= 8 && bytes[..8] != MAGIC {
             FrameError::BadMagic

@@ -8,8 +8,9 @@ mod frame;
 mod record;
 
 pub use frame::{
-    decode_segment, encode_frame, encode_segment_header, Damage, FrameError, SegmentContents,
-    SegmentHeader, FORMAT_VERSION, FRAME_OVERHEAD, MAGIC, MAX_RECORD_BYTES, MAX_RUN_ID_BYTES,
+    decode_segment, decode_segment_header, encode_frame, encode_segment_header, Damage, FrameError,
+    SegmentContents, SegmentHeader, FORMAT_VERSION, FRAME_OVERHEAD, MAGIC, MAX_RECORD_BYTES,
+    MAX_RUN_ID_BYTES,
 };
 pub use record::{
     CameraFrame, Cycle, EncoderReading, End, EndReason, Event, EventKind, Header, LaserMount,
