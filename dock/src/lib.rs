@@ -9,5 +9,6 @@ pub mod ingest;
 pub mod jobs;
 pub mod openapi;
 pub mod server;
+pub mod store;
 pub mod upload;
 pub mod web;

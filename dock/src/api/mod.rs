@@ -4,6 +4,7 @@
 pub mod error;
 pub mod frames;
 pub mod reports;
+pub mod results;
 pub mod views;
 
 use std::collections::HashMap;
@@ -104,6 +105,13 @@ pub fn router(state: Arc<AppState>) -> Router {
         .route("/api/v1/robots/self/reports", post(reports::create))
         .route("/api/v1/reports", get(reports::list))
         .route("/api/v1/runs", get(views::runs))
+        .route("/api/v1/runs/{id}", get(views::run))
+        .route("/api/v1/runs/{id}/semantic", get(results::semantic))
+        .route("/api/v1/runs/{id}/sections.csv", get(results::sections_csv))
+        .route(
+            "/api/v1/runs/{id}/semantic_map.png",
+            get(results::semantic_map_png),
+        )
         .route("/api/v1/runs/{id}/segments", get(views::run_segments))
         .route("/api/v1/runs/{id}/frames", get(frames::run_frames))
         .route("/api/v1/frames/{id}/image", get(frames::frame_image))
