@@ -14,10 +14,6 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
         "--out",
         out.to_str().unwrap(),
         "--no-serve",
-        "--until",
-        // After the merge with the processing branch: drop `--until drive` and also assert
-        // out/semantic_map.png, out/evaluation.json and outcome.runs[0] "processed".
-        "drive",
         "--products",
         "12",
         "--departments",
@@ -62,9 +58,8 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
 
     assert_eq!(outcome.runs.len(), 1);
     let day = &outcome.runs[0];
-    // The dock names the run; after the merge (runs named by their header's run id, C2) this
-    // becomes `assert!(day.run_id.starts_with("demo-robot-"))`.
-    assert!(!day.run_id.is_empty());
+    // The dock names the run by its log header's run id (the robot's name and the start).
+    assert!(day.run_id.starts_with(ROBOT_NAME), "{}", day.run_id);
     assert!(day.segments > 0);
     let db = rusqlite::Connection::open(out.join("dock").join("dock.sqlite")).unwrap();
     let stored: i64 = db
@@ -88,5 +83,43 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
         .iter()
         .map(|(s, _)| s.as_str())
         .collect();
-    assert_eq!(stages, ["store", "dock", "drive (day 1)", "total"]);
+    eprintln!("stages: {stages:?}");
+    assert_eq!(stages.first(), Some(&"store"));
+    assert_eq!(stages.last(), Some(&"total"));
+    assert!(
+        stages.iter().any(|s| s.starts_with("process")),
+        "{stages:?}"
+    );
+
+    // Processed: the semantic map, its evaluation against the stocking, and the dock's rows.
+    let status: String = db
+        .query_row(
+            "SELECT COUNT(*) FROM sections s JOIN runs r ON r.id = s.run_id WHERE r.id = ?1",
+            [day.dock_id],
+            |r| r.get::<_, i64>(0),
+        )
+        .map(|n| n.to_string())
+        .unwrap();
+    assert_ne!(status, "0", "no department sections stored");
+    let png = std::fs::read(out.join("semantic_map.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let eval: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("evaluation.json")).unwrap())
+            .unwrap();
+    for key in [
+        "overall_department_error",
+        "mean_department_length_error_m",
+        "misclassified_before",
+        "misclassified_after",
+        "precision",
+        "recall",
+        "per_department",
+    ] {
+        assert!(
+            eval.get(key).is_some(),
+            "evaluation.json lacks {key}: {eval}"
+        );
+    }
+    let overall = eval["overall_department_error"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&overall), "{overall}");
 }

@@ -27,9 +27,10 @@ impl Dock {
             .with_context(|| format!("cannot create {}", data_dir.display()))?;
         let token = {
             let conn = dock::db::open(&dock::server::db_path(&data_dir))?;
-            dock::auth::add_robot(&conn, ROBOT_NAME)?
+            let token = dock::auth::add_robot(&conn, ROBOT_NAME)?;
+            add_store_profile(&conn, &data_dir, STORE_NAME, store, cfg)?;
+            token
         };
-        add_store_profile(&data_dir, STORE_NAME, store, cfg)?;
 
         let listener = std::net::TcpListener::bind(("127.0.0.1", cfg.port))
             .with_context(|| format!("cannot listen on 127.0.0.1:{}", cfg.port))?;
@@ -89,18 +90,6 @@ impl Drop for Dock {
     }
 }
 
-/// The job handlers `dock serve` registers.
-fn registry(data_dir: &Path) -> dock::jobs::Registry {
-    let data_dir = data_dir.to_path_buf();
-    let ingest_config = dock::ingest::IngestConfig::default();
-    dock::jobs::Registry::new().register(
-        dock::jobs::ingest::INGEST,
-        dock::jobs::ingest::handler(move |input| {
-            dock::ingest::ingest_segment(input, &data_dir, &ingest_config)
-        }),
-    )
-}
-
 fn serve(
     listener: std::net::TcpListener,
     data_dir: &Path,
@@ -116,65 +105,38 @@ fn serve(
         let shutdown = async {
             let _ = stop.await;
         };
-        dock::server::serve(listener, config, registry(data_dir), shutdown).await
+        // The same job kinds `dock serve` runs: ingestion, recognition, the semantic map.
+        let registry = dock::server::processing_registry(data_dir, config.pool.retry.max_attempts);
+        dock::server::serve(listener, config, registry, shutdown).await
     })
 }
 
-/// The store profile `dock store add` makes (C1): `DATA/stores/STORE/` with the map and its
-/// image, `tour.json`, `sides.json`, the catalog as `catalog/` and `library.bin` built from it.
+/// The store profile, through the same code as `dock store add` (C1): the map, the plan's
+/// `tour.json` and `sides.json`, the catalog and a library built from it, checked and copied
+/// under `DATA/stores/STORE/`.
 pub fn add_store_profile(
+    conn: &rusqlite::Connection,
     data_dir: &Path,
     name: &str,
     store: &Store,
     cfg: &DemoConfig,
 ) -> Result<PathBuf> {
-    let dir = data_dir.join("stores").join(name);
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let map = shared::map_io::load_ros_map(&store.map)?;
-    copy(&store.map, &dir.join("map.yaml"))?;
-    let image_name = map
-        .image_path
-        .file_name()
-        .with_context(|| format!("{}: the map image has no file name", store.map.display()))?;
-    copy(&map.image_path, &dir.join(image_name))?;
-    copy(&store.tour_path, &dir.join("tour.json"))?;
-    copy(&cfg.plan_dir().join("sides.json"), &dir.join("sides.json"))?;
-    copy_tree(&cfg.catalog_dir(), &dir.join("catalog"))?;
-    let library = vision::library::Library::build(
-        &dir.join("catalog"),
-        &vision::library::BuildParams::default(),
+    let plan = cfg.plan_dir();
+    let catalog = cfg.catalog_dir();
+    let info = dock::store::add_store(
+        conn,
+        data_dir,
+        name,
+        &dock::store::StoreSource {
+            map: &store.map,
+            plan: &plan,
+            catalog: &catalog,
+            library: None,
+        },
     )
-    .context("cannot build the template library")?;
-    library.save(&dir.join("library.bin"))?;
-    println!(
-        "store {name}: {} products, {} descriptors in {}",
-        library.products.len(),
-        library.len(),
-        dir.display()
-    );
-    Ok(dir)
-}
-
-fn copy(from: &Path, to: &Path) -> Result<()> {
-    std::fs::copy(from, to)
-        .map(|_| ())
-        .with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))
-}
-
-fn copy_tree(from: &Path, to: &Path) -> Result<()> {
-    std::fs::create_dir_all(to).with_context(|| format!("cannot create {}", to.display()))?;
-    for entry in
-        std::fs::read_dir(from).with_context(|| format!("cannot read {}", from.display()))?
-    {
-        let entry = entry.with_context(|| format!("cannot read {}", from.display()))?;
-        let target = to.join(entry.file_name());
-        if entry.file_type()?.is_dir() {
-            copy_tree(&entry.path(), &target)?;
-        } else {
-            copy(&entry.path(), &target)?;
-        }
-    }
-    Ok(())
+    .with_context(|| format!("cannot add the store {name} to the dock"))?;
+    println!("store {name}: {} products in {}", info.products, info.dir);
+    Ok(data_dir.join(info.dir))
 }
 
 /// Blocks until Ctrl-C or SIGTERM.

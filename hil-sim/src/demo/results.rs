@@ -43,7 +43,7 @@ pub fn plan_figures(plan_dir: &Path) -> Result<PlanFigures> {
 /// Evaluates day `day`'s semantic map against that day's stocking and keeps the dock's map
 /// picture and the evaluation in the day's folder.
 pub fn collect(cfg: &DemoConfig, store: &Store, run: &DayRun, day: usize) -> Result<Figures> {
-    let run_dir = cfg.dock_dir().join("runs").join(&run.run_id);
+    let run_dir = dock::jobs::semantic::run_dir(&cfg.dock_dir(), run.dock_id);
     let evaluation = evaluate_run(&run_dir, &cfg.stock_path(day), store)?;
     let day_dir = cfg.day_dir(day);
     let evaluation_json = day_dir.join("evaluation.json");
