@@ -133,7 +133,7 @@ fn esc_amp(s: &str) -> String {
 #[test]
 fn unknown_and_unprocessed_runs_are_clear_errors() {
     let fx = build();
-    std::fs::remove_file(semantic_json_path(fx.data(), fx.runs[0])).unwrap();
+    unprocess(fx.data(), fx.runs[0]);
     let dock = TestDock::start(config(fx.data()), Registry::new());
     for (path, code, err) in [
         (format!("/runs/{}", fx.runs[0]), 404, "not_found"),

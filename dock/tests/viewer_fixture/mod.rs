@@ -329,6 +329,34 @@ pub fn semantic_json_path(dir: &Path, run_id: i64) -> PathBuf {
 }
 
 /// The whole processed store.
+/// What the processing leaves in the queue once a run is mapped: its frame jobs done and its
+/// `semantic` job done (the runs view derives "processed" from that).
+fn mark_processed(conn: &rusqlite::Connection, run: i64) {
+    conn.execute(
+        "UPDATE jobs SET state = 'done', finished_ms = 1 WHERE run_id = ?1",
+        [run],
+    )
+    .unwrap();
+    conn.execute(
+        "INSERT INTO jobs (kind, payload, unique_key, state, max_attempts, run_after_ms,
+                           created_ms, finished_ms)
+         VALUES ('semantic', json_object('run_id', ?1), 'semantic:run:' || ?1, 'done', 1, 0, 0, 1)",
+        [run],
+    )
+    .unwrap();
+}
+
+/// Takes a run back to "processing": its semantic job and result are gone.
+pub fn unprocess(dir: &Path, run: i64) {
+    let conn = dock::db::open(&dock::server::db_path(dir)).unwrap();
+    conn.execute(
+        "DELETE FROM jobs WHERE kind = 'semantic' AND run_id = ?1",
+        [run],
+    )
+    .unwrap();
+    std::fs::remove_file(semantic_json_path(dir, run)).unwrap();
+}
+
 pub fn build() -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path();
@@ -360,6 +388,7 @@ pub fn build() -> Fixture {
         let p = semantic_json_path(data, id);
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
         m.save(&p).unwrap();
+        mark_processed(&conn, id);
     }
     Fixture {
         dir,
