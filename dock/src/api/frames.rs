@@ -138,6 +138,13 @@ pub async fn frame_image(
     Path(raw): Path<String>,
 ) -> Result<Response, ApiError> {
     let id = parse_id(&raw, "frame")?;
+    let bytes = frame_jpeg(&s, id).await?;
+    Ok(([(CONTENT_TYPE, "image/jpeg")], bytes).into_response())
+}
+
+/// A frame's stored JPEG: 404 for an unknown frame, and for a row whose file is gone (logged,
+/// since ingestion wrote it).
+pub(crate) async fn frame_jpeg(s: &AppState, id: i64) -> Result<Vec<u8>, ApiError> {
     let rel: String =
         s.db.call(move |c| {
             c.query_row("SELECT path FROM frames WHERE id = ?1", [id], |r| r.get(0))
@@ -145,15 +152,14 @@ pub async fn frame_image(
                 .ok_or_else(|| ApiError::not_found("frame"))
         })
         .await?;
-    let bytes = match tokio::fs::read(s.data_dir.join(&rel)).await {
-        Ok(b) => b,
+    match tokio::fs::read(s.data_dir.join(&rel)).await {
+        Ok(b) => Ok(b),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             tracing::error!("frame {id}: image {rel} is missing");
-            return Err(ApiError::not_found("frame image"));
+            Err(ApiError::not_found("frame image"))
         }
-        Err(e) => return Err(e.into()),
-    };
-    Ok(([(CONTENT_TYPE, "image/jpeg")], bytes).into_response())
+        Err(e) => Err(e.into()),
+    }
 }
 
 #[cfg(test)]

@@ -10,12 +10,11 @@ use axum::extract::{Path, Query, State};
 use axum::http::header::{CACHE_CONTROL, CONTENT_TYPE};
 use axum::response::{IntoResponse, Response};
 use image::{GrayImage, ImageFormat, Luma};
-use rusqlite::OptionalExtension;
 use shared::map::{Cell, OccupancyGrid};
 
 use super::results;
 use crate::api::error::ApiError;
-use crate::api::frames::parse_id;
+use crate::api::frames::{frame_jpeg, parse_id};
 use crate::api::AppState;
 
 /// JPEG quality of crops: small enough for a product list, sharp enough to read a label.
@@ -100,21 +99,7 @@ pub async fn crop(
 ) -> Result<Response, ApiError> {
     let id = parse_id(&raw, "frame")?;
     let Query(q) = query.map_err(|e| ApiError::bad_request(e.body_text()))?;
-    let rel: String =
-        s.db.call(move |c| {
-            c.query_row("SELECT path FROM frames WHERE id = ?1", [id], |r| r.get(0))
-                .optional()?
-                .ok_or_else(|| ApiError::not_found("frame"))
-        })
-        .await?;
-    let bytes = match tokio::fs::read(s.data_dir.join(&rel)).await {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            tracing::error!("frame {id}: image {rel} is missing");
-            return Err(ApiError::not_found("frame image"));
-        }
-        Err(e) => return Err(e.into()),
-    };
+    let bytes = frame_jpeg(&s, id).await?;
     let jpeg = tokio::task::spawn_blocking(move || crop_jpeg(&bytes, &q, id))
         .await
         .map_err(|e| ApiError::internal(format!("crop task: {e}")))??;
