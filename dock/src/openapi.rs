@@ -6,6 +6,7 @@ use utoipa::{Modify, OpenApi};
 
 use crate::api::{frames, reports, results, views};
 use crate::upload::routes;
+use crate::web::{self, images};
 
 struct BearerAuth;
 
@@ -28,6 +29,7 @@ impl Modify for BearerAuth {
         views::robots, views::runs, views::run, views::run_segments, views::segments, views::jobs, views::job,
         frames::run_frames, frames::frame_image, reports::create, reports::list,
         results::semantic, results::sections_csv, results::semantic_map_png,
+        images::store_map_png, images::crop, web::changes_json, web::changes_csv_route,
     ),
     modifiers(&BearerAuth),
     tags((name = "uploads", description = "Resumable segment upload (docs/upload-protocol.md)"),

@@ -497,6 +497,10 @@ fn the_openapi_description_lists_the_routes() {
         "/api/v1/jobs",
         "/api/v1/robots",
         "/api/v1/segments",
+        "/api/v1/runs/{id}/store_map.png",
+        "/api/v1/frames/{id}/crop",
+        "/api/v1/runs/{id}/changes",
+        "/api/v1/runs/{id}/changes.csv",
     ] {
         assert!(paths.contains_key(p), "{p} missing");
     }

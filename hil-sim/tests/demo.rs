@@ -78,6 +78,21 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
         )
         .unwrap();
     assert_eq!(robot, ROBOT_NAME);
+    // The run log carries the simulated camera's calibration, which the dock projects with.
+    let calibration: String = db
+        .query_row(
+            "SELECT calibration_json FROM runs WHERE id = ?1",
+            [day.dock_id],
+            |r| r.get(0),
+        )
+        .unwrap();
+    let calibration: serde_json::Value = serde_json::from_str(&calibration).unwrap();
+    let k = &calibration["camera"]["intrinsics"];
+    assert_eq!(
+        (k["width"].as_u64(), k["height"].as_u64()),
+        (Some(640), Some(480)),
+        "{k}"
+    );
     let stages: Vec<&str> = outcome
         .stage_times
         .iter()

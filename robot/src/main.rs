@@ -28,7 +28,7 @@ enum Command {
     /// Connect to a device (laser or motor controller), print its identity and a few readings.
     Probe(robot::cmd::probe::Args),
     /// Drive a tour on the laser and motor controller: localize, follow, avoid; record the run.
-    Drive(robot::cmd::drive::Args),
+    Drive(Box<robot::cmd::drive::Args>),
     /// Localize offline: run AMCL over a CARMEN log on a map and write the pose at every scan.
     Localize(robot::cmd::localize::Args),
     /// Inspect a run log: summary, integrity check and salvage, MCAP export.
@@ -58,7 +58,7 @@ fn main() -> Result<()> {
         Command::Plan(a) => robot::cmd::plan::run(a),
         Command::Solve(a) => robot::cmd::solve::run(a),
         Command::Probe(a) => robot::cmd::probe::run(a),
-        Command::Drive(a) => robot::cmd::drive::run(a),
+        Command::Drive(a) => robot::cmd::drive::run(*a),
         Command::Localize(a) => robot::cmd::localize::run(a),
         Command::Log { command } => robot::cmd::log::run(command),
         Command::Replay(a) => robot::cmd::replay::run(a),

@@ -126,6 +126,17 @@ impl Recognizer {
         let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
             .map_err(|e| format!("frame {frame_id}: corrupt JPEG {}: {e}", f.path))?
             .to_luma8();
+        let k = &cal.camera.intrinsics;
+        if img.dimensions() != (k.width, k.height) {
+            return Err(format!(
+                "frame {frame_id} is {}×{} but the run's camera calibration is for {}×{}: \
+                 its detections cannot be placed",
+                img.width(),
+                img.height(),
+                k.width,
+                k.height
+            ));
+        }
         let candidates = recognize_frame(&profile.library, &img, &self.params)
             .map_err(|e| format!("frame {frame_id}: recognition: {e}"))?;
         let ranges: Vec<f32> = f

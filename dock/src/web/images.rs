@@ -92,6 +92,17 @@ fn crop_jpeg(bytes: &[u8], q: &HashMap<String, String>, frame: i64) -> Result<Ve
 }
 
 /// `GET /api/v1/frames/{id}/crop?x=&y=&w=&h=`: part of a frame's JPEG, as a JPEG.
+#[utoipa::path(get, path = "/api/v1/frames/{id}/crop", tag = "results",
+    params(("id" = i64, Path, description = "Frame id"),
+           ("x" = f64, Query, description = "Left edge, pixels"),
+           ("y" = f64, Query, description = "Top edge, pixels"),
+           ("w" = f64, Query, description = "Width, pixels (positive)"),
+           ("h" = f64, Query, description = "Height, pixels (positive)")),
+    responses(
+        (status = 200, description = "The crop, clamped to the frame", content_type = "image/jpeg"),
+        (status = 400, description = "Missing or bad x, y, w, h, or a crop outside the frame", body = shared::upload::ErrorBody),
+        (status = 404, description = "No such frame", body = shared::upload::ErrorBody),
+    ))]
 pub async fn crop(
     State(s): State<Arc<AppState>>,
     Path(raw): Path<String>,
@@ -128,6 +139,12 @@ pub fn grid_image(grid: &OccupancyGrid) -> GrayImage {
 
 /// `GET /api/v1/runs/{id}/store_map.png`: the occupancy map of the run's store, one pixel per
 /// cell.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/store_map.png", tag = "results",
+    params(("id" = i64, Path, description = "Run id")),
+    responses(
+        (status = 200, description = "The store's occupancy map", content_type = "image/png"),
+        (status = 404, description = "No such run, or its store has no profile", body = shared::upload::ErrorBody),
+    ))]
 pub async fn store_map_png(
     State(s): State<Arc<AppState>>,
     Path(raw): Path<String>,

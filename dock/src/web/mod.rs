@@ -188,14 +188,28 @@ async fn run_changes(s: &AppState, raw: &str) -> Result<RunChanges, ApiError> {
     .await
 }
 
-async fn changes_json(
+/// `GET /api/v1/runs/{id}/changes`.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/changes", tag = "results",
+    params(("id" = i64, Path, description = "Run id")),
+    responses(
+        (status = 200, description = "What changed against the store's previous processed run: per side and store-wide, departments grown, shrunk, appeared, disappeared or moved (docs/viewer.md)", content_type = "application/json"),
+        (status = 404, description = "No such run, not processed, or no earlier processed run of its store", body = shared::upload::ErrorBody),
+    ))]
+pub async fn changes_json(
     State(s): State<Arc<AppState>>,
     Path(raw): Path<String>,
 ) -> Result<Json<RunChanges>, ApiError> {
     Ok(Json(run_changes(&s, &raw).await?))
 }
 
-async fn changes_csv_route(
+/// `GET /api/v1/runs/{id}/changes.csv`.
+#[utoipa::path(get, path = "/api/v1/runs/{id}/changes.csv", tag = "results",
+    params(("id" = i64, Path, description = "Run id")),
+    responses(
+        (status = 200, description = "The changes, one row per change", content_type = "text/csv"),
+        (status = 404, description = "No such run, not processed, or no earlier processed run of its store", body = shared::upload::ErrorBody),
+    ))]
+pub async fn changes_csv_route(
     State(s): State<Arc<AppState>>,
     Path(raw): Path<String>,
 ) -> Result<Response, ApiError> {

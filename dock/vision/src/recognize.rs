@@ -75,13 +75,22 @@ pub struct Params {
     pub matcher: Matcher,
 }
 
+/// The heatmap peak (ε) below which a frame's candidate is not taken for a product. Measured on
+/// the model store's 640×480 frames (docs/recognition-accuracy.md): below about 13 a candidate's
+/// department is right at chance level (votes from bare shelf and back panel add up to such
+/// peaks), above 14 it is right 98 % of the time; real products there peak at 16 to 140.
+pub const FRAME_EPSILON: f32 = 14.0;
+
 impl Default for Params {
     fn default() -> Self {
         Self {
             step: 5,
             bin_sizes: vec![4, 6, 8],
             top_k: 10,
-            vote: VoteParams::default(),
+            vote: VoteParams {
+                epsilon: FRAME_EPSILON,
+                ..VoteParams::default()
+            },
             matcher: Matcher::default(),
         }
     }
@@ -196,7 +205,15 @@ pub fn classify_image(
     img: &GrayImage,
     params: &Params,
 ) -> Result<Option<(u32, f32)>, RecognizeError> {
-    let c = recognize_frame(lib, img, params)?;
+    // One product per photo: its peak wins however weak, so no threshold.
+    let params = Params {
+        vote: VoteParams {
+            epsilon: 0.0,
+            ..params.vote.clone()
+        },
+        ..params.clone()
+    };
+    let c = recognize_frame(lib, img, &params)?;
     Ok(c.first()
         .and_then(|c| c.labels.first().map(|l| (l.0, c.score))))
 }

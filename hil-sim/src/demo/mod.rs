@@ -60,8 +60,9 @@ pub struct DemoArgs {
     /// Loopback port of the dock (0: any free port).
     #[arg(long, default_value_t = 0)]
     pub port: u16,
-    /// Camera frames per second at 0.5 m/s.
-    #[arg(long, default_value_t = 1.0)]
+    /// Camera frames per second at 0.5 m/s (2: a frame every 0.25 m, so every product is
+    /// seen in three or four frames).
+    #[arg(long, default_value_t = 2.0)]
     pub camera_rate: f64,
     /// Camera image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480")]

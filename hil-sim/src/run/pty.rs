@@ -84,19 +84,25 @@ pub fn run(
         Some(c) => {
             let path = dev.join("camera.sock");
             let published = Arc::clone(&view);
+            let sim = sim_camera(c, &cfg.map, &world, cfg.seed)?;
+            // The robot records the camera's calibration in its run log, and the dock projects
+            // detections with it: it must be the simulated camera's own.
+            let calibration = dev.join("camera.json");
+            std::fs::write(&calibration, serde_json::to_vec_pretty(sim.calibration())?)
+                .with_context(|| format!("cannot write {}", calibration.display()))?;
             let server = CameraServer::spawn(
                 &ServerConfig {
                     path: path.clone(),
                     rate_hz: c.rate_hz,
                 },
-                sim_camera(c, &cfg.map, &world, cfg.seed)?,
+                sim,
                 // A poisoned lock only means the world loop died; its last view is still whole.
                 move || match published.lock() {
                     Ok(v) => v.clone(),
                     Err(e) => e.into_inner().clone(),
                 },
             )?;
-            Some((server, path, c.rate_hz))
+            Some((server, path, calibration, c.rate_hz))
         }
         None => None,
     };
@@ -122,12 +128,14 @@ pub fn run(
         .arg(format!("{limit:.1}"))
         .arg("--speed")
         .arg(cfg.speed_mps.to_string());
-    if let Some((_, path, rate_hz)) = &camera {
+    if let Some((_, path, calibration, rate_hz)) = &camera {
         command
             .arg("--camera")
             .arg(format!("sim:{}", path.display()))
             .arg("--camera-rate")
-            .arg(rate_hz.to_string());
+            .arg(rate_hz.to_string())
+            .arg("--camera-calibration")
+            .arg(calibration);
     }
     if let Some(u) = upload {
         command
@@ -190,7 +198,7 @@ pub fn run(
             }
         }
     };
-    if let Some((server, _, _)) = camera {
+    if let Some((server, ..)) = camera {
         server.stop();
     }
     lidar_fake.stop()?;

@@ -305,15 +305,8 @@ impl RobotConfig {
             }
             if let Some(f) = &c.camera_file {
                 let f = abs(f);
-                let text = std::fs::read_to_string(&f).map_err(|e| {
-                    value("calibration.camera_file", format!("{}: {e}", f.display()))
-                })?;
-                calibration = serde_json::from_str(&text).map_err(|e| {
-                    value(
-                        "calibration.camera_file",
-                        format!("{} is not a camera calibration: {e}", f.display()),
-                    )
-                })?;
+                calibration = crate::runlog::header::read_camera(&f)
+                    .map_err(|e| value("calibration.camera_file", e))?;
             }
         }
 

@@ -65,6 +65,11 @@ pub struct Args {
     /// Frames per second taken from the camera.
     #[arg(long, default_value_t = 10.0)]
     pub camera_rate: f64,
+    /// The camera's calibration (JSON intrinsics and mount, the format of `robot run`'s
+    /// `calibration.camera_file`); without it the header records the paper's mount on a
+    /// 1280×1024, 60° camera, and the dock projects detections with that.
+    #[arg(long, requires = "camera")]
+    pub camera_calibration: Option<PathBuf>,
     /// A dock to upload the run's segments to once the run log is finished (as `robot upload`
     /// would); if it cannot be reached the segments stay for the next `robot upload`.
     #[arg(long, requires = "token")]
@@ -98,13 +103,17 @@ pub struct TourSpec {
 }
 
 impl TourSpec {
-    fn from_args(args: Args) -> Self {
+    fn from_args(args: Args) -> Result<Self> {
         let store_id = args.store_id.clone().unwrap_or_else(|| {
             args.map
                 .file_stem()
                 .map_or_else(|| "store".into(), |s| s.to_string_lossy().into_owned())
         });
-        Self {
+        let calibration = match &args.camera_calibration {
+            Some(f) => header::read_camera(f).map_err(anyhow::Error::msg)?,
+            None => header::default_camera(),
+        };
+        Ok(Self {
             log: args.log.clone().unwrap_or_else(|| args.out.join("log")),
             dock: args.dock.zip(args.token),
             map: args.map,
@@ -120,8 +129,8 @@ impl TourSpec {
             camera: args.camera,
             camera_rate: args.camera_rate,
             wheels: NOMINAL_WHEELS,
-            calibration: header::default_camera(),
-        }
+            calibration,
+        })
     }
 }
 
@@ -149,7 +158,7 @@ pub fn stop_on_signals() -> Result<Arc<AtomicBool>> {
 
 pub fn run(args: Args) -> Result<()> {
     let stop = stop_on_signals()?;
-    drive_tour(&TourSpec::from_args(args), &stop).map(drop)
+    drive_tour(&TourSpec::from_args(args)?, &stop).map(drop)
 }
 
 /// Drives one tour on the devices, records it, and uploads it when a dock is given; `stop`

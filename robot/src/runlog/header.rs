@@ -22,6 +22,13 @@ pub fn default_camera() -> CameraCalibration {
     }
 }
 
+/// A camera calibration file (JSON, `shared::camera::CameraCalibration`); the error names the file.
+pub fn read_camera(path: &Path) -> Result<CameraCalibration, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text)
+        .map_err(|e| format!("{} is not a camera calibration: {e}", path.display()))
+}
+
 /// SHA-256 (hex) of the map's YAML bytes followed by its image's bytes.
 pub fn map_hash(yaml: &Path, image: &Path) -> Result<String, RunLogError> {
     let mut h = Sha256::new();
