@@ -251,7 +251,7 @@ impl Ivf {
         n_lists: usize,
         seed: u64,
     ) -> Result<Self, NnError> {
-        let n = check(dim, descriptors, labels, n_classes)?;
+        let n = crate::nbnn::check_input(dim, descriptors, labels, n_classes)?;
         let kernel = TileKernel::detect();
         let n_lists = n_lists.clamp(1, n.max(1));
         if n == 0 {
@@ -306,7 +306,7 @@ impl Ivf {
         centroids: Vec<f32>,
         list_of: Vec<u32>,
     ) -> Result<Self, NnError> {
-        let n = check(dim, descriptors, labels, n_classes)?;
+        let n = crate::nbnn::check_input(dim, descriptors, labels, n_classes)?;
         if centroids.is_empty() || !centroids.len().is_multiple_of(dim) {
             return Err(NnError::Ivf("centroids are not whole descriptors"));
         }
@@ -496,40 +496,6 @@ impl Ivf {
         }
         state.iter().map(|s| s.len).collect()
     }
-}
-
-fn check(
-    dim: usize,
-    descriptors: &[f32],
-    labels: &[u32],
-    n_classes: usize,
-) -> Result<usize, NnError> {
-    if dim == 0 {
-        return Err(NnError::ZeroDim);
-    }
-    if !descriptors.len().is_multiple_of(dim) {
-        return Err(NnError::Ragged {
-            len: descriptors.len(),
-            dim,
-        });
-    }
-    let n = descriptors.len() / dim;
-    if labels.len() != n {
-        return Err(NnError::LabelCount {
-            descriptors: n,
-            labels: labels.len(),
-        });
-    }
-    if n >= NO_MATCH as usize {
-        return Err(NnError::TooMany);
-    }
-    if let Some(&label) = labels.iter().find(|&&c| c as usize >= n_classes) {
-        return Err(NnError::BadClass {
-            label,
-            classes: n_classes,
-        });
-    }
-    Ok(n)
 }
 
 #[cfg(test)]

@@ -127,6 +127,41 @@ pub struct TopK {
     pub class_sums: Vec<f32>,
 }
 
+/// The checks every index makes of its training data; the number of descriptors.
+pub(crate) fn check_input(
+    dim: usize,
+    descriptors: &[f32],
+    labels: &[u32],
+    n_classes: usize,
+) -> Result<usize, NnError> {
+    if dim == 0 {
+        return Err(NnError::ZeroDim);
+    }
+    if !descriptors.len().is_multiple_of(dim) {
+        return Err(NnError::Ragged {
+            len: descriptors.len(),
+            dim,
+        });
+    }
+    let n = descriptors.len() / dim;
+    if labels.len() != n {
+        return Err(NnError::LabelCount {
+            descriptors: n,
+            labels: labels.len(),
+        });
+    }
+    if n >= NO_MATCH as usize {
+        return Err(NnError::TooMany);
+    }
+    if let Some(&label) = labels.iter().find(|&&c| c as usize >= n_classes) {
+        return Err(NnError::BadClass {
+            label,
+            classes: n_classes,
+        });
+    }
+    Ok(n)
+}
+
 impl TopK {
     pub fn of_query(&self, q: usize) -> &[ClassMatch] {
         &self.matches[q * self.k..(q + 1) * self.k]
@@ -142,32 +177,13 @@ impl ClassIndex {
         labels: &[u32],
         n_classes: usize,
     ) -> Result<Self, NnError> {
-        if dim == 0 {
-            return Err(NnError::ZeroDim);
-        }
-        if !descriptors.len().is_multiple_of(dim) {
-            return Err(NnError::Ragged {
-                len: descriptors.len(),
-                dim,
-            });
-        }
-        let n = descriptors.len() / dim;
-        if labels.len() != n {
-            return Err(NnError::LabelCount {
-                descriptors: n,
-                labels: labels.len(),
-            });
-        }
-        if n >= NO_MATCH as usize {
-            return Err(NnError::TooMany);
-        }
+        let n = check_input(dim, descriptors, labels, n_classes)?;
         let mut members: Vec<Vec<u32>> = vec![Vec::new(); n_classes];
         for (i, &c) in labels.iter().enumerate() {
-            let list = members.get_mut(c as usize).ok_or(NnError::BadClass {
-                label: c,
-                classes: n_classes,
-            })?;
-            list.push(i as u32);
+            // In range: checked above.
+            if let Some(list) = members.get_mut(c as usize) {
+                list.push(i as u32);
+            }
         }
         if let Some(i) = descriptors
             .chunks_exact(dim)
