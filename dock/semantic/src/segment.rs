@@ -2,8 +2,9 @@
 //! face are split into departments maximising the sum of per-department log-likelihoods, and each
 //! object whose class cannot stand in its department takes the most likely class that can.
 //!
-//! Likelihood of object o in department t: `(1 − α)·P(t | o) + α/T`, with `P(t | o)` the soft
-//! label's mass on classes the catalog allows in t, and α the chance that recognition gave
+//! Likelihood of object o in department t: `(1 − α)·m_t(o)·n̄/n_t + α/T`, with `m_t(o)` the soft
+//! label's mass on classes the catalog allows in t, n_t how many products t stocks (n̄ their
+//! mean: `P(class | t)` is uniform over t's products), and α the chance that recognition gave
 //! nothing useful (a floor, so one confident mistake cannot veto a department).
 //!
 //! Choosing the number of departments k (MDL): Algorithm 1 gives the best score for every
@@ -191,6 +192,26 @@ pub fn segment_map(
         })
         .collect();
     let t = depts.len();
+    // P(class | department) is 1/n_t over a department's n_t products: an object's evidence for
+    // a department is the soft-label mass on its products scaled by n̄/n_t, so a department that
+    // also stocks others' products (Seasonal Flu) does not win every run of them.
+    let mut n_products = vec![0usize; t];
+    for ds in allowed.values() {
+        for &d in ds {
+            n_products[d] += 1;
+        }
+    }
+    let mean_products = n_products.iter().sum::<usize>() as f64 / t as f64;
+    let size_factor: Vec<f64> = n_products
+        .iter()
+        .map(|&n| {
+            if n == 0 {
+                0.0
+            } else {
+                mean_products / n as f64
+            }
+        })
+        .collect();
     let mut sections = Vec::new();
     let mut assignments: Vec<Vec<Assignment>> =
         (0..map.sides().len()).map(|_| Vec::new()).collect();
@@ -209,8 +230,8 @@ pub fn segment_map(
                     p[d] += l.prob;
                 }
             }
-            ll.extend(p.iter().map(|&q| {
-                libm::log((1.0 - cfg.outlier_prob) * q.min(1.0) + cfg.outlier_prob / t as f64)
+            ll.extend(p.iter().zip(&size_factor).map(|(&q, &k)| {
+                libm::log((1.0 - cfg.outlier_prob) * q.min(1.0) * k + cfg.outlier_prob / t as f64)
             }));
         }
         let penalty = |k: usize| cfg.penalty_scale * mdl_code_length(s, t, k);
@@ -559,6 +580,39 @@ mod tests {
                 assert!(o.labels.iter().any(|l| l.upc == upc));
             }
         }
+    }
+
+    #[test]
+    fn a_department_stocking_others_products_does_not_win_their_run() {
+        // "a_flu" stocks its own two products and the four it shares; "b_med" and "c_skin" two
+        // each of those and one of their own.
+        let cat = catalog(&[
+            ("f1", &["a_flu"], 0.1),
+            ("f2", &["a_flu"], 0.1),
+            ("m1", &["b_med"], 0.1),
+            ("s1", &["a_flu", "b_med"], 0.1),
+            ("s2", &["a_flu", "b_med"], 0.1),
+            ("k1", &["c_skin"], 0.1),
+            ("s3", &["a_flu", "c_skin"], 0.1),
+            ("s4", &["a_flu", "c_skin"], 0.1),
+        ]);
+        let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.0)], VirtualMapConfig::default());
+        for k in 0..10 {
+            let det = ProjectedDetection {
+                point: [0.0; 3],
+                side: 0,
+                along_m: 0.05 + 0.1 * k as f64,
+                height_m: 0.5,
+                labels: vec![label(["s1", "s2"][k % 2], 1.0)],
+                score: 10.0,
+                evidence: None,
+            };
+            map.add(&det, &cat).unwrap();
+        }
+        // Both could hold every object; the one with fewer products explains them better.
+        let seg = segment_map(&map, &cat, &SegmentConfig::default()).unwrap();
+        let got: Vec<&str> = seg.sections.iter().map(|s| s.department.as_str()).collect();
+        assert_eq!(got, ["b_med"]);
     }
 
     #[test]

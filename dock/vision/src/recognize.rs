@@ -72,14 +72,19 @@ pub struct Params {
     /// background its votes are weighted against.
     pub top_k: usize,
     pub vote: VoteParams,
+    /// The frame's ε as a multiple of its mean vote weight ([`FRAME_MIN_PEAK_RATIO`]); it raises
+    /// `vote.epsilon` where that is lower. 0 keeps every peak.
+    pub min_peak_ratio: f32,
     pub matcher: Matcher,
 }
 
-/// The heatmap peak (ε) below which a frame's candidate is not taken for a product. Measured on
-/// the model store's 640×480 frames (docs/recognition-accuracy.md): below about 13 a candidate's
-/// department is right at chance level (votes from bare shelf and back panel add up to such
-/// peaks), above 14 it is right 98 % of the time; real products there peak at 16 to 140.
-pub const FRAME_EPSILON: f32 = 14.0;
+/// ε of a frame, in units of the frame's mean vote weight: a heatmap peak below this many mean
+/// votes is not taken for a product. Measured on the model store (docs/recognition-accuracy.md):
+/// the peaks of bare shelf and back panel end, and real products' begin, near 14 against 64
+/// products and 7 against 500, where the frame's mean vote weight (a local-NBNN margin, smaller
+/// the more products crowd descriptor space) was 0.075 and 0.038: 190 mean votes in both.
+/// Libraries barely larger than `top_k` need more (45 against 12 products, 250 mean votes).
+pub const FRAME_MIN_PEAK_RATIO: f32 = 190.0;
 
 impl Default for Params {
     fn default() -> Self {
@@ -87,10 +92,8 @@ impl Default for Params {
             step: 5,
             bin_sizes: vec![4, 6, 8],
             top_k: 10,
-            vote: VoteParams {
-                epsilon: FRAME_EPSILON,
-                ..VoteParams::default()
-            },
+            vote: VoteParams::default(),
+            min_peak_ratio: FRAME_MIN_PEAK_RATIO,
             matcher: Matcher::default(),
         }
     }
@@ -191,12 +194,17 @@ pub fn recognize_frame(
     let top = match_descriptors(lib, &data, params.top_k, params.matcher)?;
     let v = votes(lib, &top, &kps);
     let sizes = lib.mean_template_size();
-    Ok(candidates(
-        &v,
-        (img.width(), img.height()),
-        &params.vote,
-        |c| sizes.get(c as usize).copied().unwrap_or((1.0, 1.0)),
-    )?)
+    let mean_weight = v.iter().map(|v| f64::from(v.weight)).sum::<f64>() / v.len().max(1) as f64;
+    let vote = VoteParams {
+        epsilon: params
+            .vote
+            .epsilon
+            .max(params.min_peak_ratio * mean_weight as f32),
+        ..params.vote.clone()
+    };
+    Ok(candidates(&v, (img.width(), img.height()), &vote, |c| {
+        sizes.get(c as usize).copied().unwrap_or((1.0, 1.0))
+    })?)
 }
 
 /// Image-level classification: the product whose heatmap peaks highest, with that peak.
@@ -207,10 +215,7 @@ pub fn classify_image(
 ) -> Result<Option<(u32, f32)>, RecognizeError> {
     // One product per photo: its peak wins however weak, so no threshold.
     let params = Params {
-        vote: VoteParams {
-            epsilon: 0.0,
-            ..params.vote.clone()
-        },
+        min_peak_ratio: 0.0,
         ..params.clone()
     };
     let c = recognize_frame(lib, img, &params)?;
@@ -338,5 +343,19 @@ mod tests {
             .unwrap()
             .map(|c| c.0 as usize);
         assert!(top == Some(2) || top == Some(0), "{top:?}");
+
+        // ε follows the frame's mean vote: far above it nothing is a product, while image-level
+        // classification still names the strongest peak.
+        let strict = Params {
+            min_peak_ratio: 1e6,
+            ..params
+        };
+        assert!(recognize_frame(&lib, &frame, &strict).unwrap().is_empty());
+        assert_eq!(
+            classify_image(&lib, &frame, &strict)
+                .unwrap()
+                .map(|c| c.0 as usize),
+            top
+        );
     }
 }
