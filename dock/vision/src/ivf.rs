@@ -420,15 +420,7 @@ impl Ivf {
                 }
                 sums
             })
-            .reduce(
-                || vec![0.0f32; nc],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x += y;
-                    }
-                    a
-                },
-            );
+            .reduce(|| vec![0.0f32; nc], crate::nbnn::add_sums);
         Ok(TopK {
             k,
             matches,

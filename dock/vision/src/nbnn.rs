@@ -127,6 +127,14 @@ pub struct TopK {
     pub class_sums: Vec<f32>,
 }
 
+/// Adds one block's per-class distance sums into another (the parallel reduction of both indexes).
+pub(crate) fn add_sums(mut a: Vec<f32>, b: Vec<f32>) -> Vec<f32> {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
+    a
+}
+
 /// The checks every index makes of its training data; the number of descriptors.
 pub(crate) fn check_input(
     dim: usize,
@@ -318,15 +326,7 @@ impl ClassIndex {
                 }
                 sums
             })
-            .reduce(
-                || vec![0.0f32; nc],
-                |mut a, b| {
-                    for (x, y) in a.iter_mut().zip(b) {
-                        *x += y;
-                    }
-                    a
-                },
-            );
+            .reduce(|| vec![0.0f32; nc], add_sums);
         Ok(TopK {
             k,
             matches,

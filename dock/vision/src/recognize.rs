@@ -229,10 +229,9 @@ mod tests {
     use crate::library::tests::{product, texture};
     use crate::library::{BuildParams, TemplateImage};
 
-    #[test]
-    fn approximate_and_exact_agree_on_pasted_products() {
-        let templates: Vec<GrayImage> = (0..12).map(|i| texture(60, 80, 40 + i)).collect();
-        let lib = Library::from_images(
+    /// One product per template, all in department "d".
+    fn library_of(templates: &[GrayImage]) -> Library {
+        Library::from_images(
             templates
                 .iter()
                 .enumerate()
@@ -248,7 +247,13 @@ mod tests {
                 .collect(),
             &BuildParams::default(),
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn approximate_and_exact_agree_on_pasted_products() {
+        let templates: Vec<GrayImage> = (0..12).map(|i| texture(60, 80, 40 + i)).collect();
+        let lib = library_of(&templates);
         assert!(
             lib.ivf().n_lists() > DEFAULT_PROBES,
             "the default must not probe all"
@@ -298,23 +303,7 @@ mod tests {
     #[test]
     fn pasted_templates_are_found_where_they_were_pasted() {
         let templates: Vec<GrayImage> = (0..4).map(|i| texture(70, 90, 20 + i)).collect();
-        let lib = Library::from_images(
-            templates
-                .iter()
-                .enumerate()
-                .map(|(i, t)| {
-                    (
-                        product(i, "d"),
-                        vec![TemplateImage {
-                            image: t.clone(),
-                            mask: None,
-                        }],
-                    )
-                })
-                .collect(),
-            &BuildParams::default(),
-        )
-        .unwrap();
+        let lib = library_of(&templates);
         // Products 2 and 0 pasted at known places on a different texture.
         let mut frame = texture(320, 240, 99);
         let placed = [(2usize, 30u32, 40u32), (0, 200, 120)];
