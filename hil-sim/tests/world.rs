@@ -14,7 +14,7 @@ use robot::plan::planner::{Maps, PlanParams, Planner};
 use robot::synth::{generate, SynthParams};
 use shared::geometry::{Point2, Pose2};
 use shared::map::{Cell, OccupancyGrid};
-use shared::raycast::{cast, occupied};
+use shared::raycast::{cast, cast_to_surface, occupied};
 use shared::tour::{SegmentMode, Tour};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use std::sync::{Arc, OnceLock};
@@ -158,7 +158,7 @@ fn scene_matches_raycast_on_the_bare_map() {
         let laser = world.laser_pose();
         assert_eq!(scene.laser_pose(), laser);
         for a in beam_angles() {
-            let want = cast(grid, laser.position(), laser.theta + a, 30.0, occupied);
+            let want = cast_to_surface(grid, laser.position(), laser.theta + a, 30.0, occupied);
             let got = scene.range(a);
             match (got, want) {
                 (Some(g), Some(w)) => assert!((g - w).abs() < 1e-9, "beam {a}: {g} vs {w}"),
@@ -355,7 +355,7 @@ fn asking_for_more_boxes_than_fit_places_what_fits() {
 }
 
 /// A route waypoint with a wall 0.9–2 m away straight ahead and room on the other three sides,
-/// facing that wall, and the wall's distance.
+/// facing that wall, and the distance of the wall's surface (the middle of its cells).
 fn facing_a_wall(grid: &OccupancyGrid, tour: &Tour) -> (Pose2, f64) {
     let dirs = [0.0, FRAC_PI_2, PI, -FRAC_PI_2];
     tour.waypoints
@@ -364,7 +364,7 @@ fn facing_a_wall(grid: &OccupancyGrid, tour: &Tour) -> (Pose2, f64) {
             let p = Point2::new(w.x, w.y);
             let d: Vec<f64> = dirs
                 .iter()
-                .map(|&a| cast(grid, p, a, 30.0, occupied).unwrap_or(30.0))
+                .map(|&a| cast_to_surface(grid, p, a, 30.0, occupied).unwrap_or(30.0))
                 .collect();
             (0..4).find_map(|k| {
                 let ok = (0.9..2.0).contains(&d[k])

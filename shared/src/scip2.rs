@@ -467,6 +467,18 @@ impl ScanRequest {
         span.div_ceil(usize::from(self.cluster.max(1)))
     }
 
+    /// When, after the timestamp, the sensor measures the middle of the requested steps, in
+    /// microseconds: the mirror passes step `s` at `s / ares` of a revolution of
+    /// `60 / scan_rpm` s after the stamp (the stamp marks step 0). One instant for the whole
+    /// scan; at 0.5 m/s the beams' own times spread it by ±5 mm.
+    pub fn middle_offset_us(&self, ares: u32, scan_rpm: u32) -> u64 {
+        if ares == 0 || scan_rpm == 0 {
+            return 0;
+        }
+        let middle = (u64::from(self.start) + u64::from(self.end)) / 2;
+        middle * 60_000_000 / (u64::from(ares) * u64::from(scan_rpm))
+    }
+
     /// The command line without terminator, e.g. `MD0000108001000`.
     pub fn format(&self) -> String {
         let [a, b] = self.command.name();
@@ -740,6 +752,24 @@ mod tests {
             interpret_status(*b"VV", s(b"01")),
             Err(StatusError::Other { .. })
         ));
+    }
+
+    #[test]
+    fn the_middle_of_a_scan_is_its_middle_step() {
+        let mut req = ScanRequest {
+            command: ScanCommand::Md,
+            start: 0,
+            end: 1080,
+            cluster: 1,
+            interval: 0,
+            count: 0,
+        };
+        // Step 540 of 1440 at 2400 rpm (25 ms a turn): 9.375 ms after the stamp.
+        assert_eq!(req.middle_offset_us(1440, 2400), 9375);
+        req.start = 540;
+        assert_eq!(req.middle_offset_us(1440, 2400), 14_062);
+        assert_eq!(req.middle_offset_us(0, 2400), 0);
+        assert_eq!(req.middle_offset_us(1440, 0), 0);
     }
 
     #[test]

@@ -51,6 +51,16 @@ struct Stream {
     next_rotation: Instant,
     /// When the last scan went out, to keep scans apart when the fake catches up.
     last_sent: Option<Instant>,
+    /// The next scan's ranges and intensities, measured when the mirror passed the middle of
+    /// the requested steps.
+    measured: Option<Measured>,
+}
+
+/// One scan's values (mm) and intensities, clusters merged.
+#[derive(Debug, Clone)]
+struct Measured {
+    ranges: Vec<u32>,
+    intensities: Vec<u32>,
 }
 
 /// The fake sensor's state.
@@ -286,7 +296,11 @@ impl Utm30lx {
                 return;
             }
             Status::OK.push_line(out);
-            self.push_scan(&request, now, inj, out);
+            // Measured now, stamped as the rotation in which the mirror passed the middle of
+            // the steps now.
+            let taken = now.checked_sub(middle_of_sweep(&request)).unwrap_or(now);
+            let measured = self.sweep(&request, inj.rng());
+            self.push_scan(&request, taken, &measured, inj, out);
             out.push(LF);
             return;
         }
@@ -304,20 +318,14 @@ impl Utm30lx {
             rotations: 0,
             next_rotation: now + SCAN_PERIOD,
             last_sent: None,
+            measured: None,
         });
     }
 
-    /// The timestamp line and data blocks of one scan, stamped with the instant it was taken.
-    fn push_scan(
-        &mut self,
-        req: &ScanRequest,
-        taken: Instant,
-        inj: &mut Injector,
-        out: &mut Vec<u8>,
-    ) {
+    /// One scan's values as the sensor reports them: each cluster's smallest valid value.
+    fn sweep(&self, req: &ScanRequest, rng: &mut impl Rng) -> Measured {
         let cluster = u16::from(req.cluster.max(1));
-        let enc = req.command.encoding();
-        let short = matches!(enc, shared::scip2::ScanEncoding::Short);
+        let short = matches!(req.command.encoding(), shared::scip2::ScanEncoding::Short);
         let mut ranges = Vec::with_capacity(req.steps());
         let mut intensities = Vec::with_capacity(req.steps());
         let mut step = req.start;
@@ -326,7 +334,7 @@ impl Utm30lx {
             let last = (step + cluster - 1).min(req.end);
             let mut best: Option<(u32, u32)> = None;
             for s in step..=last {
-                let (r, i) = self.measure_step(s, inj.rng());
+                let (r, i) = self.measure_step(s, rng);
                 if r > DMIN_MM && best.is_none_or(|(b, _)| r < b) {
                     best = Some((r, i));
                 }
@@ -337,9 +345,32 @@ impl Utm30lx {
             intensities.push(i);
             step = last + 1;
         }
+        Measured {
+            ranges,
+            intensities,
+        }
+    }
+
+    /// The timestamp line and data blocks of one scan, stamped with the start of the rotation
+    /// it was measured in.
+    fn push_scan(
+        &mut self,
+        req: &ScanRequest,
+        taken: Instant,
+        measured: &Measured,
+        inj: &mut Injector,
+        out: &mut Vec<u8>,
+    ) {
+        let enc = req.command.encoding();
         let start = out.len();
         // Values were clamped to their encodings above, so this cannot fail.
-        let _ = push_scan_data(self.timer_ms(taken), &ranges, Some(&intensities), enc, out);
+        let _ = push_scan_data(
+            self.timer_ms(taken),
+            &measured.ranges,
+            Some(&measured.intensities),
+            enc,
+            out,
+        );
         if inj.bad_checksum() {
             // Damage the sum of the first data block (the line after the timestamp).
             if let Some(p) = out[start + 6..].iter().position(|&b| b == LF) {
@@ -378,6 +409,14 @@ impl Utm30lx {
         // After a stall the sensor does not replay missed rotations.
         if now.saturating_duration_since(s.next_rotation) > SCAN_PERIOD * 4 {
             s.next_rotation = now;
+            s.measured = None;
+        }
+        // The scan that goes out at the end of this rotation sees the world as it is when the
+        // mirror passes the middle of its steps, which is what its stamp stands for.
+        let sent_next = (s.rotations + 1) % (u32::from(s.request.interval) + 1) == 0;
+        let middle = s.next_rotation - SCAN_PERIOD + middle_of_sweep(&s.request);
+        if s.measured.is_none() && sent_next && now >= middle {
+            s.measured = Some(self.sweep(&s.request, inj.rng()));
         }
         let mut keep = true;
         while keep && now >= s.next_rotation {
@@ -409,7 +448,11 @@ impl Utm30lx {
             }
             Status::SCAN_DATA.push_line(out);
             let req = s.request.clone();
-            self.push_scan(&req, taken, inj, out);
+            let measured = match s.measured.take() {
+                Some(m) => m,
+                None => self.sweep(&req, inj.rng()),
+            };
+            self.push_scan(&req, taken, &measured, inj, out);
             out.push(LF);
             self.scans_sent += 1;
             s.last_sent = Some(now);
@@ -423,6 +466,11 @@ impl Utm30lx {
             self.stream = Some(s);
         }
     }
+}
+
+/// How long after a rotation starts the mirror passes the middle of `req`'s steps.
+fn middle_of_sweep(req: &ScanRequest) -> Duration {
+    Duration::from_micros(req.middle_offset_us(ARES, SCAN_RPM))
 }
 
 /// Replaces one character of an echo with a different, plausible one (a digit or capital), so

@@ -19,7 +19,9 @@ use std::time::Instant;
 /// 23 mm – 30 m.
 const AMAX: u16 = 1080;
 const AFRT: f64 = 540.0;
-const ARES: f64 = 1440.0;
+const ARES_STEPS: u32 = 1440;
+const ARES: f64 = ARES_STEPS as f64;
+const SCAN_RPM: u32 = 2400;
 const DMIN_MM: u32 = 23;
 const DMAX_MM: u32 = 30_000;
 
@@ -92,7 +94,8 @@ impl LidarHost {
             });
             match decoded {
                 Some(data) => {
-                    fill(scan, data.timestamp, &data.ranges);
+                    let middle_us = self.request.middle_offset_us(ARES_STEPS, SCAN_RPM);
+                    fill(scan, data.timestamp, middle_us, &data.ranges);
                     got = true;
                 }
                 None => self.bad += 1,
@@ -103,8 +106,10 @@ impl LidarHost {
     }
 }
 
-fn fill(scan: &mut LaserScan, sensor_ms: u32, ranges_mm: &[u32]) {
-    scan.stamp_ns = u64::from(sensor_ms) * 1_000_000;
+/// `scan` from one reply, stamped when the mirror passed the middle of its steps, as the robot's
+/// driver stamps it.
+fn fill(scan: &mut LaserScan, sensor_ms: u32, middle_us: u64, ranges_mm: &[u32]) {
+    scan.stamp_ns = u64::from(sensor_ms) * 1_000_000 + middle_us * 1_000;
     scan.angle_min_rad = -AFRT * std::f64::consts::TAU / ARES;
     scan.angle_increment_rad = std::f64::consts::TAU / ARES;
     scan.range_max_m = f64::from(DMAX_MM) * 1e-3;

@@ -5,7 +5,7 @@ use crate::world::boxes::BoxObstacle;
 use crate::world::scene::Scene;
 use crate::world::store::WallMap;
 use shared::geometry::{Point2, Pose2};
-use shared::raycast::{cast, occupied};
+use shared::raycast::{cast_to_surface, occupied};
 use std::sync::Arc;
 
 /// The UTM-30LX's guaranteed range (datasheet); farther surfaces give no return.
@@ -94,9 +94,9 @@ impl Scene for LidarScene {
 }
 
 impl LidarScene {
-    /// The first occupied cell along the ray within `limit`. The stretch of the ray the
+    /// The first wall surface (the middle of an occupied cell) along the ray within `limit`. The stretch of the ray the
     /// distance field proves free is jumped (sphere tracing); the rest is walked cell by cell by
-    /// `shared::raycast::cast`, a few cells at a time so that a beam grazing a shelf face can
+    /// `shared::raycast::cast_to_surface`, a few cells at a time so that a beam grazing a shelf face can
     /// jump again once it is clear. Outside the grid nothing is occupied: the ray is clipped to
     /// the grid's rectangle first.
     fn map_range(&self, from: Point2, angle: f64, limit: f64) -> Option<f64> {
@@ -127,7 +127,7 @@ impl LidarScene {
             let last = limit - done <= WALK_CELLS;
             let chunk = if last { limit - done } else { WALK_CELLS };
             let start = from + step * done;
-            if let Some(hit) = cast(grid, start, angle, chunk * res, occupied) {
+            if let Some(hit) = cast_to_surface(grid, start, angle, chunk * res, occupied) {
                 return Some(done * res + hit);
             }
             if last {
@@ -191,10 +191,11 @@ mod tests {
         }
         let walls = Arc::new(WallMap::new(Arc::new(g)));
         let scene = |p: Pose2| LidarScene::new(Arc::clone(&walls), p, Arc::from([]), Vec::new());
-        // From 2 m left of the grid: the wall's face at x = 1 + 99 · 0.05.
+        // From 2 m left of the grid: the wall's surface, the middle of its cells, at
+        // x = 1 + 99.5 · 0.05.
         let outside = scene(Pose2::new(-1.0, 2.0, 0.0));
         let d = outside.range(0.0).unwrap();
-        assert!((d - 6.95).abs() < 1e-9, "{d}");
+        assert!((d - 6.975).abs() < 1e-9, "{d}");
         assert_eq!(outside.range(FRAC_PI_2), None);
         assert_eq!(outside.range(f64::NAN), None);
         // Past the wall, looking on: nothing.

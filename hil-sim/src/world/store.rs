@@ -474,8 +474,10 @@ impl WallMap {
         f64::from(self.free[g.y as usize * w + g.x as usize])
     }
 
-    /// Metres from `p` to the nearest occupied cell and the nearest point of that cell (`None`
-    /// beyond [`EXACT_WITHIN_M`], where the distance is the transform's estimate).
+    /// Metres from `p` to the nearest wall surface and the point touched there (`None` beyond
+    /// [`EXACT_WITHIN_M`], where the distance is the transform's estimate). Surfaces run through
+    /// the middles of occupied cells, where the laser sees them (`raycast::cast_to_surface`):
+    /// the footprint touches a wall where the robot's laser says it is.
     fn nearest(&self, p: Point2) -> (f64, Option<Point2>) {
         let Some((cx, cy, g, off, e)) = self.lookup(p) else {
             return (f64::INFINITY, None);
@@ -485,7 +487,7 @@ impl WallMap {
         }
         let res = self.grid.resolution();
         if (e - off) * res > EXACT_WITHIN_M {
-            return ((e - 0.5) * res, None);
+            return (e * res, None);
         }
         // Any cell nearer to `p` than the one nearest the centre of p's cell lies within this
         // many cells of that centre.
@@ -496,7 +498,7 @@ impl WallMap {
         let cells = self.grid.cells();
         let mut best = (f64::INFINITY, g);
         for oy in y0..=y1 {
-            let dy = (oy as f64 - g.y).max(0.0).max(g.y - (oy + 1) as f64);
+            let dy = (oy as f64 + 0.5 - g.y).abs();
             if dy >= best.0 {
                 continue;
             }
@@ -505,10 +507,7 @@ impl WallMap {
                 if row[ox as usize] != Cell::Occupied {
                     continue;
                 }
-                let near = Point2::new(
-                    g.x.clamp(ox as f64, (ox + 1) as f64),
-                    g.y.clamp(oy as f64, (oy + 1) as f64),
-                );
+                let near = Point2::new(ox as f64 + 0.5, oy as f64 + 0.5);
                 let d = near.dist(g);
                 if d < best.0 {
                     best = (d, near);
@@ -532,19 +531,18 @@ mod tests {
         g.set(50, 30, Cell::Unknown);
         let g = Arc::new(g);
         let w = WallMap::new(Arc::clone(&g));
-        // The wall's face is x = -0.95.
+        // The wall's cells span x ∈ [-1.0, -0.95]; its surface is their middle, x = -0.975.
         for x in [-0.9, -0.5, 0.13, 0.4] {
-            let (d, at) = w.nearest(Point2::new(x, 2.0));
-            assert!((d - (x + 0.95)).abs() < 1e-9, "{x}: {d}");
+            let (d, at) = w.nearest(Point2::new(x, 2.025));
+            assert!((d - (x + 0.975)).abs() < 1e-9, "{x}: {d}");
             let at = at.unwrap();
-            assert!((at.x + 0.95).abs() < 1e-9 && (at.y - 2.0).abs() < 1e-9);
+            assert!((at.x + 0.975).abs() < 1e-9 && (at.y - 2.025).abs() < 1e-9);
         }
         let (far, at) = w.nearest(Point2::new(7.0, 2.0));
-        assert!(at.is_none() && (far - 7.95).abs() < 0.05, "{far}");
-        // Inside the wall, zero; off the grid's left edge, measured to the wall's outer face.
-        assert_eq!(w.nearest(Point2::new(-0.98, 2.0)).0, 0.0);
-        let (out, _) = w.nearest(Point2::new(-1.5, 2.0));
-        assert!((out - 0.5).abs() < 1e-9, "{out}");
+        assert!(at.is_none() && (far - 7.975).abs() < 0.05, "{far}");
+        // Off the grid's left edge, measured to the same surface.
+        let (out, _) = w.nearest(Point2::new(-1.5, 2.025));
+        assert!((out - 0.525).abs() < 1e-9, "{out}");
         // Free around p: nothing occupied within the radius, something just beyond it.
         let free = |w: &WallMap, p: Point2| w.free_radius_cells(w.to_grid(p)) * 0.05;
         for x in [-0.5, 0.3, 2.0, 7.0] {

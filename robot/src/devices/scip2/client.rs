@@ -304,7 +304,13 @@ impl<P: Port> ScipClient<P> {
         let clock = self
             .clock
             .get_or_insert_with(|| SensorClock::assume(now, data.timestamp));
-        let host_time = clock.to_host(data.timestamp, now);
+        // The scan stands for the instant the mirror passed the middle of its steps; the
+        // timestamp marks the start of the rotation.
+        let middle = Duration::from_micros(req.middle_offset_us(params.ares, params.scan_rpm));
+        let host_time = clock
+            .to_host(data.timestamp, now)
+            .checked_add(middle)
+            .map_or(now, |t| t.min(now));
         let cluster = f64::from(req.cluster.max(1));
         let beams = data
             .ranges
