@@ -199,11 +199,22 @@ impl Follower {
         dir.norm() > 1e-9 && (here - b).dot(dir) >= 0.0
     }
 
-    /// Whether `here` has started along the leg after waypoint `i`, where that leg leaves the
-    /// shelf segment (cutting the corner onto a connection costs no photographs).
+    /// Whether waypoint `k` is where a shelf segment starts (the leg after it is the segment's
+    /// first) or ends (the leg after it leaves the segment).
+    fn is_segment_end(&self, k: usize) -> bool {
+        let (Some(w0), Some(w1)) = (self.waypoints.get(k), self.waypoints.get(k + 1)) else {
+            return false;
+        };
+        let capture = |w: &Waypoint| w.kind == WaypointKind::Capture;
+        (capture(w0) || capture(w1)) && !(capture(w0) && capture(w1) && w0.segment == w1.segment)
+    }
+
+    /// Whether `here` has started along the leg after waypoint `i`, on a connection: cutting a
+    /// corner between connections costs no photographs. Where a segment starts or ends the
+    /// waypoint has to be reached or passed.
     fn onto_next(&self, i: usize, here: Point2) -> bool {
         let (w, v) = (&self.waypoints[i], &self.waypoints[i + 1]);
-        if w.kind == WaypointKind::Capture && v.segment == w.segment {
+        if w.kind == WaypointKind::Capture || v.kind == WaypointKind::Capture {
             return false;
         }
         let (p, q) = (self.point(i), self.point(i + 1));
@@ -221,8 +232,18 @@ impl Follower {
     /// path turns there by more than [`SHARP_TURN_RAD`]: where the lines through both waypoints
     /// along their headings meet. Waypoints are samples every spacing; the corner is usually
     /// between two of them, and cutting it would turn the camera away from the shelf.
+    /// Where a shelf segment starts or ends (waypoint `k`), the path turning there by more than
+    /// [`SHARP_TURN_RAD`] turns at `k` itself: cutting onto a segment or off it leaves the ends
+    /// of the shelf side unphotographed (measured: most of the planned length missed).
     fn corner(&self, k: usize) -> Option<Point2> {
         let (w0, w1) = (self.waypoints.get(k)?, self.waypoints.get(k + 1)?);
+        if self.is_segment_end(k) {
+            let before = self.point(k) - self.point(k.checked_sub(1)?);
+            let after = self.point(k + 1) - self.point(k);
+            let turn = wrap_angle(after.y.atan2(after.x) - before.y.atan2(before.x));
+            let real = before.norm() > 1e-9 && after.norm() > 1e-9;
+            return (real && turn.abs() >= SHARP_TURN_RAD).then(|| self.point(k));
+        }
         if w0.kind != WaypointKind::Capture
             || w1.kind != WaypointKind::Capture
             || w0.segment != w1.segment
@@ -425,6 +446,59 @@ mod tests {
         f.skip_to(99, 0, |e| events.push(e));
         assert_eq!(f.next_index(), 5);
         assert!(!f.finished());
+    }
+
+    /// A connection along +x to (1, 0), a shelf segment down to (1, −0.9), a connection on to
+    /// +x: both ends of the segment turn by 90°.
+    fn segment_between_connections() -> Vec<Waypoint> {
+        let wp = |x: f64, y: f64, kind, segment| Waypoint {
+            x,
+            y,
+            theta: 0.0,
+            kind,
+            segment,
+        };
+        let (t, c) = (WaypointKind::Transit, WaypointKind::Capture);
+        vec![
+            wp(0.0, 0.0, t, None),
+            wp(0.5, 0.0, t, None),
+            wp(1.0, 0.0, t, None),
+            wp(1.0, -0.3, c, Some(0)),
+            wp(1.0, -0.6, c, Some(0)),
+            wp(1.0, -0.9, c, Some(0)),
+            wp(1.5, -0.9, t, None),
+            wp(2.0, -0.9, t, None),
+        ]
+    }
+
+    #[test]
+    fn the_ends_of_a_segment_are_driven_into_not_cut() {
+        let mut f = Follower::new(segment_between_connections(), FollowParams::default(), 0);
+        let mut events = Vec::new();
+        f.update(Pose2::new(0.8, 0.0, 0.0), SEC, |e| events.push(e));
+        assert_eq!(f.next_index(), 2);
+        // Held at the segment's start rather than cutting toward (1, −0.15).
+        let steer = f.carrot(Pose2::new(0.8, 0.0, 0.0)).unwrap();
+        assert!(steer.point.dist(Point2::new(1.0, 0.0)) < 1e-9, "{steer:?}");
+        assert!(steer.corner_m.is_some_and(|d| (d - 0.2).abs() < 1e-9));
+        // Along the segment to its last leg: held at its end, not cut onto the connection.
+        for y in [-0.1, -0.35, -0.65] {
+            f.update(
+                Pose2::new(1.0, y, -std::f64::consts::FRAC_PI_2),
+                2 * SEC,
+                |e| events.push(e),
+            );
+        }
+        assert_eq!(f.next_index(), 5);
+        let steer = f
+            .carrot(Pose2::new(1.0, -0.75, -std::f64::consts::FRAC_PI_2))
+            .unwrap();
+        assert!(steer.point.dist(Point2::new(1.0, -0.9)) < 1e-9, "{steer:?}");
+        // Already heading off along the connection but short of the segment's end: not reached.
+        f.update(Pose2::new(1.2, -0.7, 0.0), 3 * SEC, |e| events.push(e));
+        assert_eq!(f.next_index(), 5);
+        f.update(Pose2::new(1.0, -0.88, 0.0), 4 * SEC, |e| events.push(e));
+        assert_eq!(f.next_index(), 6);
     }
 
     #[test]
