@@ -403,12 +403,18 @@ fn driving_into_a_wall_is_one_collision_and_stops_the_robot() {
     let moved = world.robot_pose().position().dist(start.position());
     assert!((moved - (wall - 0.30)).abs() < 0.02, "{moved} vs {wall}");
     assert!((hit.point.dist(hit.robot.position()) - 0.30).abs() < 1e-3);
-    // Pushing on neither moves it nor counts again; the wheels still turn (the encoders run).
+    // Pushing on neither moves it nor counts again; the wheels still turn (the encoders run)
+    // and the one wheel's larger radius turns it a little on the spot.
     let pose = world.robot_pose();
     for _ in 0..100 {
         world.step(dt, [pps(0.3); 2]).unwrap();
     }
-    assert_eq!(world.robot_pose(), pose);
+    let after = world.robot_pose();
+    assert_eq!(after.position(), pose.position());
+    assert!(
+        (after.theta - pose.theta).abs() < 0.01,
+        "{after:?} vs {pose:?}"
+    );
     assert_eq!(world.collisions(), 1);
     // Back off and drive in again: a second collision.
     for _ in 0..100 {
@@ -609,4 +615,29 @@ fn a_full_scan_is_cheap() {
 fn thread_cpu_ns() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
     s.split_whitespace().next()?.parse().ok()
+}
+
+#[test]
+fn a_robot_pressed_against_a_wall_can_still_turn_on_the_spot() {
+    let (grid, tour) = store();
+    let (start, wall) = facing_a_wall(grid, tour);
+    let mut world = World::new(Arc::clone(grid), tour, start, no_boxes()).unwrap();
+    let dt = 0.01;
+    for _ in 0..((wall - 0.30 + 0.5) / 0.3 / dt) as usize {
+        world.step(dt, [pps(0.3); 2]).unwrap();
+    }
+    assert_eq!(world.collisions(), 1);
+    let pressed = world.robot_pose();
+    // A turn with a trace of forward speed in it, as a controller's turn on the spot has: it
+    // turns, and goes no deeper into the wall.
+    for _ in 0..50 {
+        world.step(dt, [pps(-0.2), pps(0.21)]).unwrap();
+    }
+    let turned = world.robot_pose();
+    assert!(
+        shared::geometry::wrap_angle(turned.theta - pressed.theta) > 0.3,
+        "{turned:?} vs {pressed:?}"
+    );
+    assert!(world.clearance_m() >= -1e-6, "{}", world.clearance_m());
+    assert_eq!(world.collisions(), 1);
 }

@@ -268,6 +268,17 @@ impl Body {
 
     /// Moves `fraction` (0..=1) of the way along `arc`; less than all of it when the body ran
     /// into something part way.
+    /// Turns on the spot by the arc's rotation only: the footprint, a disc about the base,
+    /// pressed against something can still turn (the wheels scrub, the robot stays put).
+    pub fn turn_only(&mut self, arc: &StepArc) {
+        let dth = arc.twist.w_radps * arc.dt;
+        self.pose = Pose2::new(arc.start.x, arc.start.y, wrap_angle(arc.start.theta + dth));
+        self.twist = Twist {
+            v_mps: 0.0,
+            w_radps: arc.twist.w_radps,
+        };
+    }
+
     pub fn follow(&mut self, arc: &StepArc, fraction: f64) {
         let f = fraction.clamp(0.0, 1.0);
         self.pose = arc.pose_at(f);

@@ -26,6 +26,8 @@ const MOVING_MPS: f64 = 0.01;
 /// it they are the distance transform's, good to about 0.7 cell.
 const EXACT_WITHIN_M: f64 = 1.5;
 /// Bisection steps for the point of first contact within a step: 2^-24 of a step.
+/// Rounding slack in the contact test: far below anything a wheel step moves.
+const CONTACT_SLACK_M: f64 = 1e-9;
 const CONTACT_BISECTIONS: usize = 24;
 
 /// Everything the world can be told.
@@ -212,8 +214,9 @@ impl World {
         let arc = self.body.plan(dt, wheel_pps)?;
         let now = self.nearest_at(arc.start).clearance_m;
         let end = self.nearest_at(arc.pose_at(1.0)).clearance_m;
-        let fraction = if end >= 0.0 || end >= now {
-            1.0
+        if end >= 0.0 || end >= now - CONTACT_SLACK_M {
+            // Moving no deeper (within rounding) is free.
+            self.body.follow(&arc, 1.0);
         } else if now > 0.0 {
             // Free now, into something by the end: stop where the footprint first touches.
             let (mut lo, mut hi) = (0.0, 1.0);
@@ -225,12 +228,13 @@ impl World {
                     hi = mid;
                 }
             }
-            hi
+            self.body.follow(&arc, hi);
         } else {
-            // Already touching and pushing further in: the wheels spin, the robot stays.
-            0.0
-        };
-        self.body.follow(&arc, fraction);
+            // Already touching and pushing further in: the wheels scrub, the robot turns on
+            // the spot if they ask it to but goes no deeper (freezing it whole left a robot
+            // whose turn carried a trace of forward speed stuck against a box for good).
+            self.body.turn_only(&arc);
+        }
         self.time_s += dt;
         self.moving = arc.twist.v_mps.abs() >= MOVING_MPS;
         self.settle();

@@ -268,6 +268,12 @@ impl Follower {
     /// leg (the path's end if it is shorter). On a shelf segment the carrot stops at a sharp
     /// corner ahead, so the robot drives into the corner and turns there rather than cutting it.
     pub fn steer(&self, pose: Pose2, lookahead: f64) -> Option<Steer> {
+        self.steer_past(pose, lookahead, false)
+    }
+
+    /// [`Follower::steer`], passing corners instead of holding at them when `past_corners`
+    /// (one is blocked: a box left where the path turns).
+    pub fn steer_past(&self, pose: Pose2, lookahead: f64, past_corners: bool) -> Option<Steer> {
         if self.finished() {
             return None;
         }
@@ -293,7 +299,8 @@ impl Follower {
                 None => (self.point(k), false),
             };
             let d = at.dist(target);
-            if is_corner && walked + d >= CORNER_NEAR_M && walked + d <= lookahead {
+            if is_corner && !past_corners && walked + d >= CORNER_NEAR_M && walked + d <= lookahead
+            {
                 return Some(Steer {
                     point: target,
                     corner_m: Some(here.dist(target)),
@@ -494,6 +501,14 @@ mod tests {
             .carrot(Pose2::new(1.0, -0.75, -std::f64::consts::FRAC_PI_2))
             .unwrap();
         assert!(steer.point.dist(Point2::new(1.0, -0.9)) < 1e-9, "{steer:?}");
+        // Something standing on the corner: passed, not held, when asked.
+        let past = f
+            .steer_past(Pose2::new(1.0, -0.75, 0.0), 0.35, true)
+            .unwrap();
+        assert!(
+            past.corner_m.is_none() && past.point.x > 1.0 + 1e-9,
+            "{past:?}"
+        );
         // Already heading off along the connection but short of the segment's end: not reached.
         f.update(Pose2::new(1.2, -0.7, 0.0), 3 * SEC, |e| events.push(e));
         assert_eq!(f.next_index(), 5);

@@ -160,6 +160,8 @@ const UNSTICK_FOR_NS: u64 = 4_000_000_000;
 /// It creeps out at this speed along a heading free for at least this distance.
 const UNSTICK_SPEED_MPS: f64 = 0.15;
 const UNSTICK_FREE_M: f64 = 0.5;
+/// How far behind the footprint the map must be free for backing off a contact.
+const UNSTICK_BACK_M: f64 = 0.15;
 
 /// Approaching a shelf corner the speed is at most distance / this (a constant-time approach).
 const CORNER_APPROACH_S: f64 = 0.8;
@@ -466,7 +468,7 @@ impl Controller {
         // the obstacle leaves the front would only turn the robot back into it.
         if let Some(until) = self.unsticking_until {
             if now < until {
-                return (Mode::Driving, self.unstick(target, dt, out.stop));
+                return (Mode::Driving, self.unstick(pose, target, dt, out.stop));
             }
             self.unsticking_until = None;
             self.blocked_since = None;
@@ -500,7 +502,7 @@ impl Controller {
                 return (Mode::Driving, out.cmd);
             }
             self.unsticking_until = Some(now + UNSTICK_FOR_NS);
-            return (Mode::Driving, self.unstick(target, dt, out.stop));
+            return (Mode::Driving, self.unstick(pose, target, dt, out.stop));
         }
         let mode = if out.stop {
             Mode::Stopped(StopReason::Obstacle)
@@ -515,11 +517,24 @@ impl Controller {
     /// avoidance gets a fresh start outside the obstacle's safety zone. Turning in place is safe
     /// for a round footprint unless something already touches it; creeping only happens along a
     /// heading free for a body length, and not while the emergency stop holds.
-    fn unstick(&self, target: Point2, dt: f64, stop: bool) -> Twist {
+    fn unstick(&self, pose: Pose2, target: Point2, dt: f64, stop: bool) -> Twist {
         let p = self.hl.params();
         let r = p.robot_radius_m;
-        if self.obstacles.iter().any(|o| o.x * o.x + o.y * o.y < r * r) {
-            return Twist::default();
+        let touching = |o: &&Point2| o.x * o.x + o.y * o.y < r * r;
+        if self.obstacles.iter().any(|o| touching(&o)) {
+            // Pressed against something: back straight off it when all of it is ahead and
+            // the map is free behind (the laser does not see there), else stay put.
+            let ahead = self.obstacles.iter().filter(touching).all(|o| o.x > 0.0);
+            let back = if ahead && self.free_behind(pose) {
+                -UNSTICK_SPEED_MPS
+            } else {
+                0.0
+            };
+            let dv = p.max_accel_mps2 * dt;
+            return Twist {
+                v_mps: back.clamp(self.twist.v_mps - dv, self.twist.v_mps + dv),
+                w_radps: 0.0,
+            };
         }
         let bearing = target.y.atan2(target.x);
         // The open heading (free for a body length) nearest the target's bearing; failing any,
@@ -552,6 +567,23 @@ impl Controller {
         }
     }
 
+    /// Whether the static map is free where backing off a body length would take the robot.
+    fn free_behind(&self, pose: Pose2) -> bool {
+        let r = self.config.hl.robot_radius_m;
+        let back = r + UNSTICK_BACK_M;
+        [
+            (-back, 0.0),
+            (-back + 0.5 * r, 0.9 * r),
+            (-back + 0.5 * r, -0.9 * r),
+        ]
+        .iter()
+        .all(|&(x, y)| {
+            let q = pose.transform_point(Point2::new(x, y));
+            let (cx, cy) = self.map.world_to_cell(q);
+            self.map.get(cx, cy) == shared::map::Cell::Free
+        })
+    }
+
     /// The carrot in the robot frame, with the distance to a shelf corner it is held at. When
     /// an obstacle (a box, a person) stands on it, the carrot moves further along the path until
     /// it is clear, so the avoidance steers around the obstacle toward the path beyond instead
@@ -561,15 +593,18 @@ impl Controller {
         let base = self.config.follow.lookahead_m;
         let clear = self.config.hl.robot_radius_m + self.config.hl.safety_margin_m;
         let mut first = None;
+        // A corner something stands on is not held: the carrot moves on past it.
+        let mut past_corners = false;
         for k in 0..CARROT_STEPS {
-            let steer = self
-                .follower
-                .steer(pose, base + k as f64 * CARROT_STRIDE_M)?;
+            let steer =
+                self.follower
+                    .steer_past(pose, base + k as f64 * CARROT_STRIDE_M, past_corners)?;
             let carrot = to_robot.transform_point(steer.point);
             first.get_or_insert((carrot, steer.corner_m));
             if self.obstacles.iter().all(|o| o.dist(carrot) > clear) {
                 return Some((carrot, steer.corner_m));
             }
+            past_corners |= steer.corner_m.is_some();
         }
         first
     }

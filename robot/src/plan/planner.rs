@@ -10,7 +10,7 @@
 use crate::plan::clearance::Clearance;
 use crate::plan::costs::{polyline_length, CostParams, TravelGraph};
 use crate::plan::denoise::remove_speckle;
-use crate::plan::segments::{shelf_segments, DroppedSide, Segment, SegmentParams};
+use crate::plan::segments::{keep_clear, shelf_segments, DroppedSide, Segment, SegmentParams};
 use crate::plan::shelves::{extract_shelves, Shelf, ShelfParams};
 use crate::plan::waypoints::resample;
 use shared::geometry::{Point2, Pose2};
@@ -125,16 +125,20 @@ pub struct Maps {
     pub nav: OccupancyGrid,
     /// Clearance of `nav`.
     pub clearance: Clearance,
+    /// Clearance of the map as loaded: what the robot's laser will find, specks included.
+    pub raw_clearance: Clearance,
 }
 
 impl Maps {
     pub fn new(grid: OccupancyGrid, params: &PlanParams) -> Self {
         let nav = remove_speckle(&grid, params.speckle_area_m2);
         let clearance = Clearance::new(&nav);
+        let raw_clearance = Clearance::new(&grid);
         Self {
             grid,
             nav,
             clearance,
+            raw_clearance,
         }
     }
 }
@@ -145,6 +149,7 @@ pub struct Planner<'a> {
     map_name: String,
     params: PlanParams,
     clearance: &'a Clearance,
+    raw_clearance: &'a Clearance,
     shelves: Vec<Shelf>,
     graph: TravelGraph<'a>,
     pub extract_seconds: f64,
@@ -164,6 +169,7 @@ impl<'a> Planner<'a> {
             grid,
             map_name: map_name.to_string(),
             clearance,
+            raw_clearance: &maps.raw_clearance,
             shelves,
             graph,
             params,
@@ -181,7 +187,16 @@ impl<'a> Planner<'a> {
             mode,
             ..self.params.segments
         };
-        shelf_segments(self.grid, self.clearance, &self.shelves, &p)
+        let mut segs = shelf_segments(self.grid, self.clearance, &self.shelves, &p);
+        // Kept as clear of the loaded map's specks as the robot keeps from what it sees.
+        let need = self.params.costs.robot_radius_m;
+        for seg in &mut segs.segments {
+            if let Some(points) = keep_clear(&seg.points, self.grid, self.raw_clearance, need) {
+                seg.length = polyline_length(&points);
+                seg.points = points;
+            }
+        }
+        segs
     }
 
     /// The dock: the given pose (checked), or the traversable cell nearest the map origin (0, 0)

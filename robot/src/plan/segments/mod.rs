@@ -9,7 +9,10 @@
 //! and nothing stands between the path and the shelf (a wall, another shelf). What is cut away
 //! is reported with the reason.
 
+mod keep_clear;
 mod offset;
+
+pub(crate) use keep_clear::keep_clear;
 
 use crate::plan::clearance::Clearance;
 use crate::plan::shelves::Shelf;

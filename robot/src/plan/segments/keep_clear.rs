@@ -1,0 +1,206 @@
+//! Bending a shelf-side path around small obstacles the navigation map leaves out.
+//!
+//! Segments are planned on the map with SLAM speckle removed, so that a speck does not chop a
+//! side into pieces. Some specks are real (chair and table legs in a bookstore), and the robot's
+//! laser sees them: where one stands closer to the path than the avoidance keeps, the robot
+//! cannot follow the path and swings wide around it (measured on aws_bookstore: metres of the
+//! planned sides missed at shelf ends). So the path is moved sideways just enough to keep the
+//! clearance from the map as loaded, bending in and out gently so the robot can follow it.
+
+use crate::plan::clearance::Clearance;
+use shared::geometry::Point2;
+use shared::map::OccupancyGrid;
+
+/// The path is bent at points this far apart...
+const SAMPLE_M: f64 = 0.075;
+/// ... by multiples of this sideways, changing by at most one step from point to point: a slope
+/// of 1/3 turns the robot by under 20°, so the follower does not take the bend for a corner.
+const OFFSET_STEP_M: f64 = 0.025;
+/// Bends go no farther than this; a point needing more is left to the avoidance.
+const MAX_OFFSET_M: f64 = 0.35;
+/// Cost of a metre of missing clearance against a metre of bend (per sample point).
+const DEFICIT_WEIGHT: f64 = 100.0;
+
+/// `path` bent sideways where the clearance `raw` (of the map as loaded) is below `need`, or
+/// `None` when nothing needed bending or no bend helped. The bend is the least total sideways
+/// offset, over offsets that change gently along the path, that leaves the least clearance
+/// missing (a Viterbi pass over offsets per sample point).
+pub(crate) fn keep_clear(
+    path: &[Point2],
+    grid: &OccupancyGrid,
+    raw: &Clearance,
+    need: f64,
+) -> Option<Vec<Point2>> {
+    let res = grid.resolution();
+    if path.len() < 2 || !(res > 0.0 && need > 0.0) {
+        return None;
+    }
+    // The path every SAMPLE_M or less, each point with its left normal.
+    let mut pts: Vec<(Point2, Point2)> = Vec::new();
+    for w in path.windows(2) {
+        let len = w[0].dist(w[1]);
+        if len < 1e-9 {
+            continue;
+        }
+        let d = (w[1] - w[0]) * (1.0 / len);
+        let normal = Point2::new(-d.y, d.x);
+        let n = (len / SAMPLE_M).ceil() as usize;
+        pts.extend((0..n).map(|i| (w[0].lerp(w[1], i as f64 / n as f64), normal)));
+    }
+    if let (Some(&last), Some(&(_, normal))) = (path.last(), pts.last()) {
+        pts.push((last, normal));
+    }
+    let deficit = |q: Point2| (need - raw.at(grid, q)).max(0.0);
+    if pts.iter().all(|&(q, _)| deficit(q) == 0.0) {
+        return None;
+    }
+    let k = (MAX_OFFSET_M / OFFSET_STEP_M).round() as i64;
+    let states = (2 * k + 1) as usize;
+    let offset = |s: usize| (s as i64 - k) as f64 * OFFSET_STEP_M;
+    let cost = |i: usize, s: usize| {
+        let (q, n) = pts[i];
+        let o = offset(s);
+        DEFICIT_WEIGHT * deficit(q + n * o) + o.abs()
+    };
+    // total[s]: the cheapest bend up to the current point ending at offset s; back[i][s]: the
+    // offset it came from.
+    let mut total: Vec<f64> = (0..states).map(|s| cost(0, s)).collect();
+    let mut back: Vec<Vec<u8>> = Vec::with_capacity(pts.len());
+    back.push(vec![0; states]);
+    for i in 1..pts.len() {
+        let mut next = vec![f64::INFINITY; states];
+        let mut from = vec![0u8; states];
+        for (s, slot) in next.iter_mut().enumerate() {
+            let lo = s.saturating_sub(1);
+            for (p, &t) in total.iter().enumerate().take(s + 2).skip(lo) {
+                if t < *slot {
+                    *slot = t;
+                    from[s] = p as u8;
+                }
+            }
+            *slot += cost(i, s);
+        }
+        total = next;
+        back.push(from);
+    }
+    let mut s = (0..states).min_by(|&a, &b| total[a].total_cmp(&total[b]))?;
+    let mut chosen = vec![0usize; pts.len()];
+    for i in (0..pts.len()).rev() {
+        chosen[i] = s;
+        s = usize::from(back[i][s]);
+    }
+    let moved: Vec<Point2> = pts
+        .iter()
+        .zip(&chosen)
+        .map(|(&(q, n), &s)| q + n * offset(s))
+        .collect();
+    let before: f64 = pts.iter().map(|&(q, _)| deficit(q)).sum();
+    let after: f64 = moved.iter().map(|&q| deficit(q)).sum();
+    if chosen.iter().all(|&s| offset(s) == 0.0) || after >= before {
+        return None;
+    }
+    Some(simplify(&moved, 0.25 * res))
+}
+
+/// Drops points that lie within `tol` of the line through their kept neighbours (a greedy
+/// pass: good enough for a densely sampled, gently bending path).
+fn simplify(pts: &[Point2], tol: f64) -> Vec<Point2> {
+    let Some(&first) = pts.first() else {
+        return Vec::new();
+    };
+    let mut out = vec![first];
+    let mut i = 0;
+    while i + 1 < pts.len() {
+        // The farthest point reachable from pts[i] with every point between within `tol`.
+        let mut j = i + 1;
+        while j + 1 < pts.len() && (i + 1..=j).all(|k| off_line(pts[k], pts[i], pts[j + 1]) <= tol)
+        {
+            j += 1;
+        }
+        out.push(pts[j]);
+        i = j;
+    }
+    out
+}
+
+fn off_line(p: Point2, a: Point2, b: Point2) -> f64 {
+    let ab = b - a;
+    let len = ab.norm();
+    if len < 1e-12 {
+        return p.dist(a);
+    }
+    (ab.cross(p - a) / len).abs()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared::geometry::Pose2;
+    use shared::map::Cell;
+
+    /// A 6 m × 3 m free room with a one-cell speck at (3.0, 1.2): a path along y = 1.0 passes
+    /// 0.2 m from it.
+    fn room() -> (OccupancyGrid, Clearance) {
+        let mut g = OccupancyGrid::new(120, 60, 0.05, Pose2::default(), Cell::Free);
+        g.set(60, 24, Cell::Occupied);
+        let c = Clearance::new(&g);
+        (g, c)
+    }
+
+    #[test]
+    fn a_path_past_a_speck_bends_away_from_it_and_back() {
+        let (g, c) = room();
+        let path = [Point2::new(1.0, 1.0), Point2::new(5.0, 1.0)];
+        let need = 0.32;
+        let bent = keep_clear(&path, &g, &c, need).unwrap();
+        for q in &bent {
+            assert!(c.at(&g, *q) >= need - 1e-9 || q.y <= 1.0 + 1e-9, "{q:?}");
+        }
+        // Away from the speck (below the path), by enough, and back on the line at both ends.
+        let low = bent.iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+        assert!(low < 0.9 && low > 0.5, "{low}");
+        assert!(bent.iter().all(|q| q.y <= 1.0 + 1e-9));
+        assert!(bent.first().is_some_and(|q| q.dist(path[0]) < 1e-9));
+        assert!(bent.last().is_some_and(|q| q.dist(path[1]) < 1e-9));
+        // Gently: no piece turns by 20° or more.
+        for w in bent.windows(2) {
+            let a = (w[1].y - w[0].y).atan2(w[1].x - w[0].x);
+            assert!(a.abs() < 20f64.to_radians(), "{w:?}");
+        }
+        // The robot now passes the speck with the clearance it needs.
+        let len: f64 = bent.windows(2).map(|w| w[0].dist(w[1])).sum();
+        let n = (len / 0.01) as usize;
+        let mut s = 0.0;
+        let mut k = 0;
+        for i in 0..n {
+            let target = i as f64 * 0.01;
+            while k + 2 < bent.len() && s + bent[k].dist(bent[k + 1]) < target {
+                s += bent[k].dist(bent[k + 1]);
+                k += 1;
+            }
+            let seg = bent[k].dist(bent[k + 1]);
+            let q = bent[k].lerp(bent[k + 1], ((target - s) / seg).clamp(0.0, 1.0));
+            assert!(c.at(&g, q) >= need - 0.05 - 1e-9, "{q:?}: {}", c.at(&g, q));
+        }
+    }
+
+    #[test]
+    fn a_clear_path_is_left_alone() {
+        let (g, c) = room();
+        let path = [Point2::new(1.0, 2.5), Point2::new(5.0, 2.5)];
+        assert_eq!(keep_clear(&path, &g, &c, 0.32), None);
+    }
+
+    #[test]
+    fn a_path_with_no_room_either_side_is_left_alone() {
+        // A corridor 0.5 m wide: nowhere on it is 0.32 m clear.
+        let mut g = OccupancyGrid::new(120, 60, 0.05, Pose2::default(), Cell::Free);
+        for x in 0..120 {
+            g.set(x, 15, Cell::Occupied);
+            g.set(x, 26, Cell::Occupied);
+        }
+        let c = Clearance::new(&g);
+        let path = [Point2::new(1.0, 1.05), Point2::new(5.0, 1.05)];
+        assert_eq!(keep_clear(&path, &g, &c, 0.32), None);
+    }
+}
