@@ -19,10 +19,9 @@ pub fn cast(
     max_range: f64,
     blocks: impl Fn(Cell) -> bool,
 ) -> Option<f64> {
-    let mut walk = Walk::new(grid, from, angle, max_range);
-    if blocks(walk.start_cell()) {
+    let Some(mut walk) = Walk::outside(grid, from, angle, max_range, &blocks) else {
         return Some(0.0);
-    }
+    };
     walk.find(|c| blocks(c.cell)).map(|c| c.enter * walk.res)
 }
 
@@ -44,10 +43,9 @@ pub fn cast_to_surface(
     max_range: f64,
     blocks: impl Fn(Cell) -> bool,
 ) -> Option<f64> {
-    let mut walk = Walk::new(grid, from, angle, max_range);
-    if blocks(walk.start_cell()) {
+    let Some(mut walk) = Walk::outside(grid, from, angle, max_range, &blocks) else {
         return Some(0.0);
-    }
+    };
     let hit = walk.find(|c| blocks(c.cell))?;
     let surface = hit.enter + (0.5 * hit.across).min(MAX_DEPTH_CELLS);
     // Cells the ray enters before reaching the surface: leaving the wall ends it there.
@@ -129,8 +127,16 @@ impl<'a> Walk<'a> {
         }
     }
 
-    fn start_cell(&self) -> Cell {
-        self.grid.get(self.cx, self.cy)
+    /// The walk from `from`, or `None` when it starts inside a blocking cell.
+    fn outside(
+        grid: &'a OccupancyGrid,
+        from: Point2,
+        angle: f64,
+        max_range: f64,
+        blocks: impl Fn(Cell) -> bool,
+    ) -> Option<Self> {
+        let walk = Self::new(grid, from, angle, max_range);
+        (!blocks(grid.get(walk.cx, walk.cy))).then_some(walk)
     }
 }
 

@@ -8,6 +8,8 @@
 //! clearance from the map as loaded, bending in and out gently so the robot can follow it.
 
 use crate::plan::clearance::Clearance;
+use imageproc::geometry::approximate_polygon_dp;
+use imageproc::point::Point;
 use shared::geometry::Point2;
 use shared::map::OccupancyGrid;
 
@@ -102,34 +104,13 @@ pub(crate) fn keep_clear(
     Some(simplify(&moved, 0.25 * res))
 }
 
-/// Drops points that lie within `tol` of the line through their kept neighbours (a greedy
-/// pass: good enough for a densely sampled, gently bending path).
+/// Douglas–Peucker to within `tol` (imageproc's, on an open polyline).
 fn simplify(pts: &[Point2], tol: f64) -> Vec<Point2> {
-    let Some(&first) = pts.first() else {
-        return Vec::new();
-    };
-    let mut out = vec![first];
-    let mut i = 0;
-    while i + 1 < pts.len() {
-        // The farthest point reachable from pts[i] with every point between within `tol`.
-        let mut j = i + 1;
-        while j + 1 < pts.len() && (i + 1..=j).all(|k| off_line(pts[k], pts[i], pts[j + 1]) <= tol)
-        {
-            j += 1;
-        }
-        out.push(pts[j]);
-        i = j;
-    }
-    out
-}
-
-fn off_line(p: Point2, a: Point2, b: Point2) -> f64 {
-    let ab = b - a;
-    let len = ab.norm();
-    if len < 1e-12 {
-        return p.dist(a);
-    }
-    (ab.cross(p - a) / len).abs()
+    let open: Vec<Point<f64>> = pts.iter().map(|p| Point::new(p.x, p.y)).collect();
+    approximate_polygon_dp(&open, tol, false)
+        .into_iter()
+        .map(|p| Point2::new(p.x, p.y))
+        .collect()
 }
 
 #[cfg(test)]
