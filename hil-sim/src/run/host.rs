@@ -4,7 +4,7 @@
 
 use crate::fakes::roboclaw::RoboClaw;
 use crate::fakes::runner::{FakeDevice, Injector};
-use crate::fakes::utm30lx::Utm30lx;
+use crate::fakes::utm30lx::{self, Utm30lx};
 use robot::devices::odometry::WheelGeometry;
 use robot::devices::{EncoderCounts, WheelSpeeds};
 use robot::laser::LaserScan;
@@ -19,9 +19,7 @@ use std::time::Instant;
 /// 23 mm – 30 m.
 const AMAX: u16 = 1080;
 const AFRT: f64 = 540.0;
-const ARES_STEPS: u32 = 1440;
-const ARES: f64 = ARES_STEPS as f64;
-const SCAN_RPM: u32 = 2400;
+const ARES: f64 = utm30lx::ARES as f64;
 const DMIN_MM: u32 = 23;
 const DMAX_MM: u32 = 30_000;
 
@@ -94,7 +92,9 @@ impl LidarHost {
             });
             match decoded {
                 Some(data) => {
-                    let middle_us = self.request.middle_offset_us(ARES_STEPS, SCAN_RPM);
+                    let middle_us = self
+                        .request
+                        .middle_offset_us(utm30lx::ARES, utm30lx::SCAN_RPM);
                     fill(scan, data.timestamp, middle_us, &data.ranges);
                     got = true;
                 }
