@@ -3,8 +3,10 @@
 //! whose pose is doubtful (estimates too far apart, covariance too large, or none around them)
 //! are flagged and kept out of recognition; the usable ones are queued for `recognize`.
 //!
-//! Only the job's own segment is read: a frame whose bracketing estimate lies in the neighbouring
-//! segment is flagged `no_pose`.
+//! A frame near a segment boundary may lie past its own segment's last estimate (or before its
+//! first): each ingested segment's first and last estimates are kept in `segments`, and every
+//! ingestion re-syncs the run's `no_pose` frames against its neighbours' — so a boundary frame
+//! gets its pose whichever of the two segments is ingested last.
 
 use std::path::{Path, PathBuf};
 
@@ -201,6 +203,13 @@ pub fn ingest_segment(
     }
     poses.sort_by_key(|p| p.stamp_ns);
     scans.sort_by_key(|s| s.stamp_ns);
+    let edge_json = |p: Option<&PoseEstimate>| {
+        p.map(serde_json::to_string)
+            .transpose()
+            .map_err(|e| format!("{}: pose: {e}", input.path.display()))
+    };
+    let first_pose = edge_json(poses.first())?;
+    let last_pose = edge_json(poses.last())?;
     let frame_dir: PathBuf = Path::new("frames")
         .join(&input.robot)
         .join(&input.run)
@@ -222,10 +231,16 @@ pub fn ingest_segment(
         });
     }
     let segment_id = input.segment_id;
+    let config = *config;
     let attempts = config.recognize_attempts;
     Ok(Box::new(move |tx: &Transaction<'_>| {
         write_rows(tx, segment_id, &out, &scans, attempts)?;
         let run_id = record_run_facts(tx, segment_id, &run)?;
+        tx.execute(
+            "UPDATE segments SET first_pose_json = ?2, last_pose_json = ?3 WHERE id = ?1",
+            (segment_id, &first_pose, &last_pose),
+        )?;
+        sync_across_segments(tx, run_id, &config)?;
         crate::jobs::semantic::queue_if_ready(tx, run_id, attempts)
     }))
 }
@@ -329,9 +344,80 @@ fn write_rows(
             |r| r.get(0),
         )?;
         if f.flag == Flag::Ok {
-            let payload = format!("{{\"frame_id\":{frame_id}}}");
-            let key = format!("{RECOGNIZE}:frame:{frame_id}");
-            queue::enqueue(tx, RECOGNIZE, &payload, Some(&key), attempts, now)?;
+            queue_recognition(tx, frame_id, attempts, now)?;
+        }
+    }
+    Ok(())
+}
+
+fn queue_recognition(
+    tx: &Transaction<'_>,
+    frame_id: i64,
+    attempts: u32,
+    now: i64,
+) -> Result<(), DbError> {
+    let payload = format!("{{\"frame_id\":{frame_id}}}");
+    let key = format!("{RECOGNIZE}:frame:{frame_id}");
+    queue::enqueue(tx, RECOGNIZE, &payload, Some(&key), attempts, now).map(|_| ())
+}
+
+/// Syncs the run's `no_pose` frames with the edge estimates of their own segment and of the
+/// segments just before and after it in the log, where those are ingested; the frames that get
+/// a trusted pose are queued for recognition.
+fn sync_across_segments(
+    tx: &Transaction<'_>,
+    run_id: i64,
+    config: &IngestConfig,
+) -> Result<(), DbError> {
+    let mut stmt = tx.prepare(
+        "SELECT f.id, f.stamp_ns, s.first_pose_json, s.last_pose_json,
+                (SELECT p.last_pose_json FROM segments p
+                  WHERE p.run_id = s.run_id AND p.log_index = s.log_index - 1 LIMIT 1),
+                (SELECT n.first_pose_json FROM segments n
+                  WHERE n.run_id = s.run_id AND n.log_index = s.log_index + 1 LIMIT 1)
+         FROM frames f JOIN segments s ON s.id = f.segment_id
+         WHERE s.run_id = ?1 AND f.flag = 'no_pose'",
+    )?;
+    type Row = (i64, i64, [Option<String>; 4]);
+    let rows: Vec<Row> = stmt
+        .query_map([run_id], |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                [r.get(2)?, r.get(3)?, r.get(4)?, r.get(5)?],
+            ))
+        })?
+        .collect::<Result<_, _>>()?;
+    let now = crate::db::now_ms();
+    for (frame_id, stamp, edges) in rows {
+        let mut poses = Vec::with_capacity(4);
+        for json in edges.iter().flatten() {
+            let p: PoseEstimate =
+                serde_json::from_str(json).map_err(|e| DbError::Task(format!("edge pose: {e}")))?;
+            poses.push(p);
+        }
+        poses.sort_by_key(|p| p.stamp_ns);
+        poses.dedup_by_key(|p| p.stamp_ns);
+        let Some(pose) = u64::try_from(stamp).ok().and_then(|t| pose_at(&poses, t)) else {
+            continue;
+        };
+        let flag = classify(Some(&pose), config);
+        let cov = serde_json::to_string(&pose.cov).map_err(|e| DbError::Task(e.to_string()))?;
+        tx.execute(
+            "UPDATE frames SET x = ?2, y = ?3, theta = ?4, cov_json = ?5, pose_gap_ns = ?6, flag = ?7
+             WHERE id = ?1",
+            rusqlite::params![
+                frame_id,
+                pose.x,
+                pose.y,
+                pose.theta,
+                cov,
+                to_i64(pose.gap_ns),
+                flag.as_str()
+            ],
+        )?;
+        if flag == Flag::Ok {
+            queue_recognition(tx, frame_id, config.recognize_attempts, now)?;
         }
     }
     Ok(())

@@ -198,3 +198,121 @@ fn a_dock_killed_around_ingestion_ingests_everything_once_after_restart() {
     let total: [usize; 4] = per_run.map(|v| v * 4);
     check_once(data.path(), total);
 }
+
+/// One segment of a run: pose estimates (x = t in seconds) at `poses_ms`, scans every 25 ms over
+/// `scan_ms`, frames at `frames_ms`.
+fn write_segment(
+    dir: &Path,
+    run: &str,
+    index: u32,
+    poses_ms: &[u64],
+    scan_ms: std::ops::Range<u64>,
+    frames_ms: &[u64],
+) -> std::path::PathBuf {
+    let mut bytes = encode_segment_header(&SegmentHeader {
+        format_version: FORMAT_VERSION,
+        segment_index: index,
+        run_id: run.to_string(),
+    })
+    .unwrap();
+    for &t in poses_ms {
+        let r = Record::PoseEstimate(PoseEstimate {
+            stamp_ns: t * MS,
+            pose: Pose2 {
+                x: t as f64 / 1000.0,
+                y: 1.0,
+                theta: 0.0,
+            },
+            cov: [[0.0004, 0.0, 0.0], [0.0, 0.0004, 0.0], [0.0, 0.0, 0.001]],
+            filter_updated: true,
+        });
+        encode_frame(&r, &mut bytes).unwrap();
+    }
+    for t in scan_ms.step_by(25) {
+        let r = Record::Scan(Scan {
+            stamp_ns: t * MS,
+            seq: t,
+            angle_min: -1.0,
+            angle_increment: 0.5,
+            range_max: 10.0,
+            ranges: Ranges::from_metres(&[1.0, 2.0]),
+        });
+        encode_frame(&r, &mut bytes).unwrap();
+    }
+    for &t in frames_ms {
+        let r = Record::CameraFrame(CameraFrame {
+            stamp_ns: t * MS,
+            seq: t,
+            width: 8,
+            height: 4,
+            jpeg: vec![7; 50],
+        });
+        encode_frame(&r, &mut bytes).unwrap();
+    }
+    let run_dir = dir.join(run);
+    std::fs::create_dir_all(&run_dir).unwrap();
+    let path = run_dir.join(format!("seg-{index:04}.rlog"));
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+#[test]
+fn frames_between_two_segments_are_synced_across_the_boundary_in_either_order() {
+    let data = tempfile::tempdir().unwrap();
+    let logs = tempfile::tempdir().unwrap();
+    let token = add_robot(data.path(), "r1");
+    let dock = TestDock::start(config(data.path()), registry(data.path()));
+    let mut up = uploader(&dock.url(), &token, 64 << 10);
+    let done = "SELECT COUNT(*) FROM jobs WHERE kind = 'ingest' AND state = 'done'";
+    let flag_of = |run: &str, seq: u64| -> (String, Option<f64>) {
+        let conn = dock::db::open(&dock::server::db_path(data.path())).unwrap();
+        conn.query_row(
+            "SELECT f.flag, f.x FROM frames f JOIN segments s ON s.id = f.segment_id
+             JOIN runs r ON r.id = s.run_id WHERE r.name = ?1 AND f.seq = ?2",
+            (run, seq as i64),
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap()
+    };
+    // Segment 0 ends with the estimate at 1000 ms and a frame at 1020 ms; segment 1 starts with
+    // a frame at 1030 ms and the estimate at 1040 ms. Segment 0 begins with a frame at 0 ms, before
+    // the run's first estimate, which stays without a pose.
+    let seg0_poses: Vec<u64> = (1..=10).map(|k| k * 100).collect();
+    let seg1_poses: Vec<u64> = (0..=9).map(|k| 1040 + k * 100).collect();
+    let mut expected_jobs = 0;
+    for (run, second_first) in [("run-a", false), ("run-b", true)] {
+        let s0 = write_segment(logs.path(), run, 0, &seg0_poses, 0..1030, &[0, 500, 1020]);
+        let s1 = write_segment(logs.path(), run, 1, &seg1_poses, 1030..2000, &[1030, 1500]);
+        let order = if second_first { [s1, s0] } else { [s0, s1] };
+        let before = count(data.path(), done);
+        up.upload(&Segment::describe(&order[0]).unwrap(), &mut |_| {})
+            .unwrap();
+        wait_until("the first segment", || {
+            count(data.path(), done) == before + 1
+        });
+        // Alone, the boundary frame of the segment that came first has no pose.
+        let boundary = if second_first { 1030 } else { 1020 };
+        assert_eq!(flag_of(run, boundary).0, "no_pose");
+        up.upload(&Segment::describe(&order[1]).unwrap(), &mut |_| {})
+            .unwrap();
+        wait_until("the second segment", || {
+            count(data.path(), done) == before + 2
+        });
+        for (seq, x) in [(1020, 1.020), (1030, 1.030), (500, 0.5), (1500, 1.5)] {
+            let (flag, got) = flag_of(run, seq);
+            assert_eq!(flag, "ok", "{run} frame {seq}");
+            let got = got.unwrap();
+            assert!((got - x).abs() < 1e-9, "{run} frame {seq}: x {got}");
+        }
+        assert_eq!(flag_of(run, 0), ("no_pose".to_string(), None));
+        expected_jobs += 4;
+        assert_eq!(
+            count(
+                data.path(),
+                "SELECT COUNT(*) FROM jobs WHERE kind = 'recognize'"
+            ),
+            expected_jobs
+        );
+    }
+    dock.stop();
+}

@@ -166,6 +166,10 @@ const MIGRATIONS: &[&str] = &[
         received_ms INTEGER NOT NULL
     );
     CREATE INDEX reports_by_robot ON reports (robot_id, id);",
+    // 5: each ingested segment's first and last pose estimates (JSON of `PoseEstimate`), so a
+    // frame between two segments is synced across the boundary.
+    "ALTER TABLE segments ADD COLUMN first_pose_json TEXT;
+    ALTER TABLE segments ADD COLUMN last_pose_json TEXT;",
 ];
 
 /// The version this build brings a database to.
