@@ -309,3 +309,119 @@ fn a_trap_across_the_path_is_left_by_a_planned_detour() {
         "without detours: {without_cycles} cycles, {without_skipped} skipped"
     );
 }
+
+/// Counts allocations per thread: the loop thread's own, not the writer thread's.
+struct Counting;
+
+thread_local! {
+    static ALLOCS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        let _ = ALLOCS.try_with(|c| c.set(c.get() + 1));
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: `ptr` came from `alloc` above with the same layout.
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn allocs() -> u64 {
+    ALLOCS.with(|c| c.get())
+}
+
+/// After start-up a whole cycle — the control step and logging it (the scan, the cycle, its
+/// outputs, its timing) — allocates nothing on the loop's thread; the only exception is a
+/// scan buffer the writer thread had not handed back yet, which the writer counts.
+#[test]
+fn a_logged_cycle_allocates_nothing_after_start_up() {
+    use robot::control::live::{CycleRecord, CycleSink};
+    use robot::runlog::sink::RunLogSink;
+    use robot::runlog::writer::{RunLogWriter, WriterConfig};
+    let cfg = ControlConfig::default();
+    let tour = tour();
+    let dir = tempfile::tempdir().unwrap();
+    let id = robot::runlog::header::RunIdentity {
+        robot_id: "r1".into(),
+        run_id: "alloc".into(),
+        store_id: "room".into(),
+        map_hash: "00".into(),
+        map_path: "room.yaml".into(),
+        start_wall_clock: "2026-01-01T00:00:00Z".into(),
+        start_monotonic_ns: 0,
+    };
+    let header = robot::runlog::header::build(
+        id,
+        &cfg,
+        &tour,
+        1,
+        0,
+        robot::runlog::header::default_camera(),
+    )
+    .unwrap();
+    let writer = RunLogWriter::create(dir.path(), header, WriterConfig::default()).unwrap();
+    let mut sink = RunLogSink::new(writer);
+    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
+    let mut w = World {
+        pose: tour.dock,
+        counts: [0.0; 2],
+        grid: room(),
+    };
+    let mut scan = LaserScan::default();
+    let (warm_up, measured) = (100u64, 300u64);
+    let mut loop_allocs = 0;
+    let mut new_buffers = 0;
+    for k in 1..=warm_up + measured {
+        let t = k * PERIOD;
+        // The world's ray casting is not the loop's; the laser driver fills `scan` in place.
+        w.scan(&cfg, t, &mut scan);
+        let before = (allocs(), sink.writer().scan_buffers_new());
+        let input = CycleInput {
+            now_ns: t,
+            scan: Some(&scan),
+            encoders: Some((t, w.encoders())),
+            device_fault: false,
+        };
+        let out = c.step(&input);
+        sink.cycle(&CycleRecord {
+            input: &input,
+            out: &out,
+            odometry: c.odometry_pose(),
+            cycle_start_ns: t,
+            cycle_ns: 1_000_000,
+            missed: false,
+        });
+        if k > warm_up {
+            loop_allocs += allocs() - before.0;
+            new_buffers += sink.writer().scan_buffers_new() - before.1;
+        }
+        w.step(&cfg, &out, PERIOD as f64 * 1e-9);
+        // Paced so the writer thread keeps up, as it does at the loop's 40 Hz.
+        std::thread::sleep(std::time::Duration::from_millis(3));
+    }
+    assert!(
+        w.pose.position().dist(tour.dock.position()) > 1.0,
+        "the robot drove: {:?}",
+        w.pose
+    );
+    assert_eq!(
+        loop_allocs, new_buffers,
+        "allocations beyond the scan buffers not back yet"
+    );
+    assert!(
+        new_buffers <= measured / 4,
+        "{new_buffers} of {measured} scans needed a new buffer"
+    );
+    let report = sink.finish(shared::runlog::EndReason::Finished).unwrap();
+    assert!(report.records >= 5 * (warm_up + measured));
+    let counted = allocs();
+    let probe = std::hint::black_box(vec![0u8; 16]);
+    assert!(allocs() > counted, "the counter sees allocations");
+    drop(probe);
+}

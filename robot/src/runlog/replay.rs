@@ -111,7 +111,9 @@ pub fn replay(dir: &Path, map: &OccupancyGrid) -> Result<ReplayReport, ReplayErr
                     device_fault: c.device_fault,
                 };
                 let out = controller.step(&input);
-                pending = Some((c, output_records(&c, &out, controller.odometry_pose())));
+                let mut expected = Vec::new();
+                output_records(&c, &out, controller.odometry_pose(), |r| expected.push(r));
+                pending = Some((c, expected));
             }
             r @ (Record::Odometry(_)
             | Record::PoseEstimate(_)

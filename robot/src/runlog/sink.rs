@@ -56,14 +56,16 @@ pub fn event_kind(e: &StepEvent) -> EventKind {
     }
 }
 
-pub fn scan_record(scan: &LaserScan, seq: u64) -> Scan {
+/// The scan as logged, its ranges in `ranges` (a recycled buffer, or a new one).
+pub fn scan_record(scan: &LaserScan, seq: u64, mut ranges: Ranges) -> Scan {
+    ranges.set_from_metres(&scan.ranges);
     Scan {
         stamp_ns: scan.stamp_ns,
         seq,
         angle_min: scan.angle_min_rad,
         angle_increment: scan.angle_increment_rad,
         range_max: scan.range_max_m,
-        ranges: Ranges::from_metres(&scan.ranges),
+        ranges,
     }
 }
 
@@ -89,25 +91,30 @@ pub fn cycle_record(input: &CycleInput, scan_seq: Option<u64>) -> Cycle {
     }
 }
 
-/// What a cycle produced, in log order. `odometry` is the controller's odometry pose after it.
-pub fn output_records(cycle: &Cycle, out: &CycleOutput, odometry: Pose2) -> Vec<Record> {
+/// What a cycle produced, in log order, each handed to `emit` (so logging a cycle allocates
+/// nothing). `odometry` is the controller's odometry pose after it.
+pub fn output_records(
+    cycle: &Cycle,
+    out: &CycleOutput,
+    odometry: Pose2,
+    mut emit: impl FnMut(Record),
+) {
     let now = cycle.now_ns;
-    let mut records = Vec::with_capacity(3 + out.events.len());
     if let Some(e) = cycle.encoders {
-        records.push(Record::Odometry(Odometry {
+        emit(Record::Odometry(Odometry {
             stamp_ns: e.stamp_ns,
             left: e.left,
             right: e.right,
             pose: odometry,
         }));
     }
-    records.push(Record::PoseEstimate(PoseEstimate {
+    emit(Record::PoseEstimate(PoseEstimate {
         stamp_ns: now,
         pose: out.pose,
         cov: out.cov,
         filter_updated: out.localization_updated,
     }));
-    records.push(Record::WheelCommand(WheelCommand {
+    emit(Record::WheelCommand(WheelCommand {
         stamp_ns: now,
         left_mps: out.wheels.left_mps,
         right_mps: out.wheels.right_mps,
@@ -115,13 +122,12 @@ pub fn output_records(cycle: &Cycle, out: &CycleOutput, odometry: Pose2) -> Vec<
         w_radps: out.twist.w_radps,
         mode: mode(out.mode),
     }));
-    records.extend(out.events.iter().map(|e| {
-        Record::Event(Event {
+    for e in &out.events {
+        emit(Record::Event(Event {
             stamp_ns: now,
             kind: event_kind(e),
-        })
-    }));
-    records
+        }));
+    }
 }
 
 /// The loop's sink into the run log; also the camera's way in ([`RunLogSink::frame`]).
@@ -170,14 +176,16 @@ impl CycleSink for RunLogSink {
         }
         let seq = c.input.scan.map(|s| {
             self.scans += 1;
-            self.writer.record(Record::Scan(scan_record(s, self.scans)));
+            let ranges = self.writer.scan_ranges();
+            self.writer
+                .record(Record::Scan(scan_record(s, self.scans, ranges)));
             self.scans
         });
         let cycle = cycle_record(c.input, seq);
         self.writer.record(Record::Cycle(cycle));
-        for r in output_records(&cycle, c.out, c.odometry) {
+        output_records(&cycle, c.out, c.odometry, |r| {
             self.writer.record(r);
-        }
+        });
         self.writer
             .record(Record::LoopTiming(shared::runlog::LoopTiming {
                 cycle_start_ns: c.cycle_start_ns,

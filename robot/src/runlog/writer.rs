@@ -16,7 +16,7 @@
 use super::RunLogError;
 use shared::runlog::{
     decode_segment, encode_frame, encode_segment_header, CameraFrame, End, EndReason, FrameError,
-    Header, Record, SegmentHeader, FORMAT_VERSION,
+    Header, Ranges, Record, SegmentHeader, FORMAT_VERSION,
 };
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, Seek, SeekFrom, Write};
@@ -31,6 +31,9 @@ pub const SEGMENT_SUFFIX: &str = ".rlog";
 pub const OPEN_SUFFIX: &str = ".rlog.tmp";
 /// Space held back in a file of its own, freed when the storage fills so the End record fits.
 const RESERVE_FILE: &str = "reserve.bin";
+/// Scan buffers the writer hands back for reuse: the loop allocates a scan's ranges only while
+/// this many are in flight (start-up, or storage behind).
+const RECYCLED_SCANS: usize = 16;
 
 #[derive(Debug, Clone)]
 pub struct WriterConfig {
@@ -121,6 +124,10 @@ enum Msg {
 /// The control loop's handle on the log.
 pub struct RunLogWriter {
     tx: Option<SyncSender<Msg>>,
+    /// Scan ranges written and handed back by the writer thread.
+    recycled: Receiver<Ranges>,
+    /// Scan buffers [`RunLogWriter::scan_ranges`] had to allocate: none came back in time.
+    scan_buffers_new: u64,
     shared: Arc<Shared>,
     thread: Option<JoinHandle<Result<WriterReport, RunLogError>>>,
     overflow_since: Option<Instant>,
@@ -161,6 +168,7 @@ impl RunLogWriter {
             .map_err(RunLogError::io(&segment.tmp_path))?;
 
         let (tx, rx) = sync_channel(config.queue_records.max(2));
+        let (recycle, recycled) = sync_channel(RECYCLED_SCANS);
         let shared = Arc::new(Shared {
             frames_dropped: AtomicU64::new(0),
             records_dropped: AtomicU64::new(0),
@@ -185,6 +193,7 @@ impl RunLogWriter {
                 },
                 shared,
                 frame: Vec::new(),
+                recycle,
                 last_stamp_ns: stamp,
             };
             std::thread::Builder::new()
@@ -194,6 +203,8 @@ impl RunLogWriter {
         };
         Ok(Self {
             tx: Some(tx),
+            recycled,
+            scan_buffers_new: 0,
             shared,
             thread: Some(thread),
             overflow_since: None,
@@ -226,6 +237,21 @@ impl RunLogWriter {
             }
         }
         sent
+    }
+
+    /// A scan-ranges buffer to fill ([`Ranges::set_from_metres`]) and log: one the writer has
+    /// written and handed back, or a new one when none is back yet.
+    pub fn scan_ranges(&mut self) -> Ranges {
+        self.recycled.try_recv().unwrap_or_else(|_| {
+            self.scan_buffers_new += 1;
+            Ranges::Millimetres(Vec::new())
+        })
+    }
+
+    /// How many scan buffers were allocated rather than reused: about the queue's depth at
+    /// start-up, growing only while storage is behind.
+    pub fn scan_buffers_new(&self) -> u64 {
+        self.scan_buffers_new
     }
 
     /// Queues a camera frame unless storage is behind; dropped frames are counted.
@@ -315,6 +341,7 @@ struct Worker {
     report: WriterReport,
     shared: Arc<Shared>,
     frame: Vec<u8>,
+    recycle: SyncSender<Ranges>,
     last_stamp_ns: u64,
 }
 
@@ -424,6 +451,10 @@ impl Worker {
         seg.append(&self.frame).map_err(Fault::from_io)?;
         self.report.records += 1;
         self.report.bytes += self.frame.len() as u64;
+        if let Record::Scan(scan) = record {
+            // Full (the loop has enough) or gone (the loop is over): the buffer is freed here.
+            let _ = self.recycle.try_send(scan.ranges);
+        }
         self.sync_if_due().map_err(Fault::from_log)
     }
 

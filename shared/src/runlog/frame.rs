@@ -345,6 +345,36 @@ mod tests {
     }
 
     #[test]
+    fn a_recycled_ranges_buffer_encodes_as_a_fresh_one() {
+        let scans: [&[f32]; 4] = [
+            &[1.234, f32::NAN],
+            &[1.2345, 2.0, 3.0],
+            &[0.5],
+            &[0.7, 0.25],
+        ];
+        let mut reused = Ranges::from_metres(&[9.0; 1081]);
+        for s in scans {
+            reused.set_from_metres(s);
+            let fresh = Ranges::from_metres(s);
+            assert_eq!(
+                postcard::to_allocvec(&reused).unwrap(),
+                postcard::to_allocvec(&fresh).unwrap(),
+                "{s:?}"
+            );
+        }
+        // Same kind again: the buffer is kept.
+        let Ranges::Millimetres(v) = &reused else {
+            panic!("{reused:?}")
+        };
+        let (ptr, cap) = (v.as_ptr(), v.capacity());
+        reused.set_from_metres(&[0.1]);
+        let Ranges::Millimetres(v) = &reused else {
+            panic!("{reused:?}")
+        };
+        assert_eq!((v.as_ptr(), v.capacity()), (ptr, cap));
+    }
+
+    #[test]
     fn every_truncation_keeps_the_complete_frames_and_nothing_else() {
         let (bytes, records) = sample();
         let full = decode_segment(&bytes).unwrap();

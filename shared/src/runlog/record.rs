@@ -130,19 +130,38 @@ pub enum Ranges {
 impl Ranges {
     /// Millimetres if every range is NaN or exactly `mm as f32 / 1000.0`, else the raw values.
     pub fn from_metres(ranges: &[f32]) -> Self {
-        let mut mm = Vec::with_capacity(ranges.len());
-        for &r in ranges {
-            if r.is_nan() {
-                mm.push(0);
-                continue;
+        let mut r = Ranges::Millimetres(Vec::with_capacity(ranges.len()));
+        r.set_from_metres(ranges);
+        r
+    }
+
+    /// [`Ranges::from_metres`] into this value's buffer: a caller that recycles its `Ranges`
+    /// allocates nothing per scan as long as the kind of ranges does not change.
+    pub fn set_from_metres(&mut self, ranges: &[f32]) {
+        if let Ranges::Millimetres(mm) = self {
+            mm.clear();
+            mm.reserve(ranges.len());
+            let whole = ranges.iter().all(|&r| match whole_millimetres(r) {
+                Some(v) => {
+                    mm.push(v);
+                    true
+                }
+                None => false,
+            });
+            if whole {
+                return;
             }
-            let m = libm::roundf(r * 1000.0);
-            if !(1.0..=65535.0).contains(&m) || millimetres_to_metres(m as u16) != r {
-                return Ranges::Metres(ranges.to_vec());
-            }
-            mm.push(m as u16);
+        } else if let Some(mm) = ranges.iter().map(|&r| whole_millimetres(r)).collect() {
+            *self = Ranges::Millimetres(mm);
+            return;
         }
-        Ranges::Millimetres(mm)
+        match self {
+            Ranges::Metres(m) => {
+                m.clear();
+                m.extend_from_slice(ranges);
+            }
+            Ranges::Millimetres(_) => *self = Ranges::Metres(ranges.to_vec()),
+        }
     }
 
     /// The ranges in metres, NaN for no return.
@@ -170,6 +189,15 @@ impl Ranges {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
+}
+
+/// A range as whole millimetres (0 for NaN), if that is exactly what it is.
+fn whole_millimetres(r: f32) -> Option<u16> {
+    if r.is_nan() {
+        return Some(0);
+    }
+    let m = libm::roundf(r * 1000.0);
+    ((1.0..=65535.0).contains(&m) && millimetres_to_metres(m as u16) == r).then_some(m as u16)
 }
 
 fn millimetres_to_metres(mm: u16) -> f32 {
