@@ -210,6 +210,102 @@ fn a_missed_window_and_a_failed_self_check_are_listed_by_the_dock() {
     assert!(e.to_string().contains("401"), "{e}");
 }
 
+fn list_reports(url: &str) -> Vec<serde_json::Value> {
+    let body = ureq::Agent::new_with_defaults()
+        .get(format!("{url}/api/v1/reports"))
+        .call()
+        .unwrap()
+        .body_mut()
+        .read_to_string()
+        .unwrap();
+    serde_json::from_str(&body).unwrap()
+}
+
+#[test]
+fn reports_the_dock_refused_wait_in_the_outbox_and_arrive_once_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("dock");
+    std::fs::create_dir_all(&data).unwrap();
+    let token = {
+        let conn = dock::db::open(&dock::server::db_path(&data)).unwrap();
+        dock::auth::add_robot(&conn, "r1").unwrap()
+    };
+    let dock = Dock::start(&data);
+    let missing = dir.path().join("no-such-device");
+    // A token the dock does not know: every report is refused with 401 and kept.
+    let cfg = config(
+        dir.path(),
+        &missing,
+        &missing,
+        None,
+        &dock.url,
+        "dk1_not-this-one",
+        11.0,
+    );
+    let clock = TestClock::new("2026-12-14T09:00:00Z".parse().unwrap());
+    let stop = AtomicBool::new(false);
+    let day = DayLoop {
+        cfg: &cfg,
+        clock: &clock,
+        stop: &stop,
+        tour: dir.path().join("tour.json"),
+    };
+    assert!(matches!(day.run_day().unwrap(), DayOutcome::Missed(_)));
+    assert!(list_reports(&dock.url).is_empty());
+    let outbox = robot::boot::report::Outbox::new(&cfg.log_dir);
+    let waiting = outbox.pending().unwrap();
+    assert_eq!(waiting.len(), 1);
+    let kept: robot::boot::report::Report =
+        serde_json::from_slice(&std::fs::read(&waiting[0]).unwrap()).unwrap();
+    // The right token in place: the next day's first act is to deliver what waits.
+    let token_file = dir.path().join("token");
+    std::fs::write(&token_file, &token).unwrap();
+    std::fs::set_permissions(&token_file, std::fs::Permissions::from_mode(0o600)).unwrap();
+    assert!(matches!(
+        day.run_day().unwrap(),
+        DayOutcome::CheckFailed(..)
+    ));
+    let reports = list_reports(&dock.url);
+    let kinds: Vec<&str> = reports
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds, ["missed_window", "self_check_failed"]);
+    assert_eq!(reports[0]["report_id"], kept.id.as_str());
+    assert!(outbox.pending().unwrap().is_empty());
+    // An answer lost on the way makes the robot send again: the dock keeps one copy.
+    robot::boot::report::send(&dock.url, &token, &kept).unwrap();
+    assert_eq!(list_reports(&dock.url).len(), 2);
+    let events = std::fs::read_to_string(dir.path().join("log/boot/events.jsonl")).unwrap();
+    let events: Vec<serde_json::Value> = events
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let outcomes: Vec<(&str, bool, bool)> = events
+        .iter()
+        .map(|e| {
+            (
+                e["kind"].as_str().unwrap(),
+                e["reported"].as_bool().unwrap(),
+                e["resent"].as_bool().unwrap_or(false),
+            )
+        })
+        .collect();
+    assert_eq!(
+        outcomes,
+        [
+            ("missed_window", false, false),
+            ("missed_window", true, true),
+            ("self_check_failed", true, false)
+        ]
+    );
+    assert!(
+        events[0]["error"].as_str().unwrap().contains("401"),
+        "{}",
+        events[0]
+    );
+}
+
 /// Serves a few-byte "JPEG" every 50 ms on `path` until `stop`.
 fn sim_camera(path: &Path, stop: Arc<AtomicBool>) -> std::thread::JoinHandle<()> {
     let listener = UnixListener::bind(path).unwrap();

@@ -170,6 +170,9 @@ const MIGRATIONS: &[&str] = &[
     // frame between two segments is synced across the boundary.
     "ALTER TABLE segments ADD COLUMN first_pose_json TEXT;
     ALTER TABLE segments ADD COLUMN last_pose_json TEXT;",
+    // 6: the robot's own id of a report, so a report resent after a lost answer is stored once.
+    "ALTER TABLE reports ADD COLUMN report_id TEXT;
+    CREATE UNIQUE INDEX reports_once ON reports (robot_id, report_id) WHERE report_id IS NOT NULL;",
 ];
 
 /// The version this build brings a database to.

@@ -5,7 +5,7 @@
 use super::check::{self_check, CheckReport};
 use super::clock::WallClock;
 use super::config::RobotConfig;
-use super::report::{self, Report, ReportKind};
+use super::report::{self, Flushed, Outbox, Report, ReportKind};
 use super::schedule::Window;
 use crate::cmd::drive::{drive_tour, TourOutcome, TourSpec};
 use anyhow::{Context, Result};
@@ -78,8 +78,8 @@ impl DayLoop<'_> {
         std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
     }
 
-    /// Writes the report to the log directory, then sends it; a dock that is down only costs
-    /// the sending (the line in `events.jsonl` says so).
+    /// Keeps the report in the outbox, then sends what waits there, this one last; a dock that
+    /// is down only delays it (the line in `events.jsonl` says so).
     fn report(&self, kind: ReportKind, detail: String) -> Result<()> {
         let r = Report::new(
             &self.cfg.robot,
@@ -88,16 +88,51 @@ impl DayLoop<'_> {
             detail,
             self.clock.now(),
         );
-        let sent = self
-            .cfg
-            .read_token()
-            .map_err(|e| e.to_string())
-            .and_then(|t| report::send(&self.cfg.dock.url, &t, &r).map_err(|e| e.to_string()));
         eprintln!("robot run: {kind:?}: {}", r.detail);
-        if let Err(e) = &sent {
-            eprintln!("robot run: the dock did not get this report: {e}");
+        Outbox::new(&self.cfg.log_dir).put(&r)?;
+        self.deliver(Some(&r))
+    }
+
+    /// Sends the outbox to the dock and records what happened; `new` is the report just made
+    /// (its first attempt), every other one delivered is a resend.
+    fn deliver(&self, new: Option<&Report>) -> Result<()> {
+        let outbox = Outbox::new(&self.cfg.log_dir);
+        let flushed = match self.cfg.read_token() {
+            Ok(token) => outbox.flush(|r| report::send(&self.cfg.dock.url, &token, r))?,
+            Err(e) => Flushed {
+                pending: outbox.pending()?.len(),
+                error: Some(format!("{e:#}")),
+                ..Flushed::default()
+            },
+        };
+        let is_new = |id: &str| new.is_some_and(|n| n.id == id);
+        for r in &flushed.delivered {
+            if !is_new(&r.id) {
+                eprintln!("robot run: the dock got the earlier report {}", r.id);
+            }
+            report::record(&self.cfg.log_dir, r, &Ok(()), !is_new(&r.id))?;
         }
-        report::record(&self.cfg.log_dir, &r, &sent)?;
+        let mut new_outcome = None;
+        for (path, why) in &flushed.rejected {
+            eprintln!("robot run: {} was refused for good: {why}", path.display());
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            if new.is_some_and(|n| name == format!("{}.json.rejected", n.id)) {
+                new_outcome = Some(why.clone());
+            }
+        }
+        if let Some(e) = &flushed.error {
+            eprintln!(
+                "robot run: {} report(s) wait for the dock: {e}",
+                flushed.pending
+            );
+            new_outcome.get_or_insert_with(|| e.clone());
+        }
+        if let Some(n) = new {
+            if !flushed.delivered.iter().any(|r| r.id == n.id) {
+                let why = new_outcome.unwrap_or_else(|| "not sent".to_string());
+                report::record(&self.cfg.log_dir, n, &Err(why), false)?;
+            }
+        }
         Ok(())
     }
 
@@ -119,6 +154,10 @@ impl DayLoop<'_> {
 
     /// One opening day: from now to the end of that day's tour (or its failure).
     pub fn run_day(&self) -> Result<DayOutcome> {
+        // Reports an earlier day could not deliver go first, so the dock sees them in order.
+        if !Outbox::new(&self.cfg.log_dir).pending()?.is_empty() {
+            self.deliver(None)?;
+        }
         let next = self
             .cfg
             .schedule

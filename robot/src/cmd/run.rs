@@ -170,6 +170,14 @@ pub fn dry_run(cfg: &RobotConfig, now: Timestamp) -> Result<String> {
         cfg.dock.url,
         cfg.dock.token_file.display()
     )?;
+    let waiting = crate::boot::report::Outbox::new(&cfg.log_dir).pending()?;
+    if !waiting.is_empty() {
+        writeln!(
+            out,
+            "would first resend {} report(s) the dock has not taken",
+            waiting.len()
+        )?;
+    }
     Ok(out)
 }
 
@@ -250,6 +258,25 @@ mod tests {
         assert!(out.contains("would start the tour now"), "{out}");
         let out = dry_run(&cfg, "2026-12-14T13:00:00Z".parse().unwrap()).unwrap();
         assert!(out.contains("would report: missed window"), "{out}");
+        assert!(!out.contains("resend"), "{out}");
+        // A report the dock has not taken yet is announced.
+        let mut cfg = cfg;
+        cfg.log_dir = dir.path().join("log");
+        let r = crate::boot::report::Report::new(
+            "robot-1",
+            "corner-shop",
+            crate::boot::report::ReportKind::MissedWindow,
+            String::new(),
+            "2026-12-11T13:00:00Z".parse().unwrap(),
+        );
+        crate::boot::report::Outbox::new(&cfg.log_dir)
+            .put(&r)
+            .unwrap();
+        let out = dry_run(&cfg, "2026-12-14T13:00:00Z".parse().unwrap()).unwrap();
+        assert!(
+            out.contains("would first resend 1 report(s) the dock has not taken"),
+            "{out}"
+        );
     }
 
     #[test]
