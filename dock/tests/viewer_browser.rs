@@ -1,7 +1,6 @@
 //! The viewer in a real browser: headless Chromium (Debian's `chromium`, installed by
-//! `.ci/test-deps`) driven over the DevTools protocol loads a processed run's page from an
-//! in-process dock, and the test checks the legend, clicks a section, waits for its products and
-//! a crop image, toggles the driven path, zooms, and saves a screenshot to
+//! `.ci/test-deps`) driven over the DevTools protocol runs the scenario of `viewer_scenario`
+//! on a processed run's page from an in-process dock, and saves a screenshot to
 //! `target/artifacts/viewer.png`.
 //!
 //! The protocol runs over `--remote-debugging-pipe`: NUL-terminated JSON messages on the
@@ -10,6 +9,7 @@
 
 mod common;
 mod viewer_fixture;
+mod viewer_scenario;
 
 use std::io::{Read, Write};
 use std::os::fd::{AsRawFd, OwnedFd};
@@ -17,38 +17,20 @@ use std::os::unix::process::CommandExt;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{self, Receiver};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use common::*;
 use dock::jobs::Registry;
 use serde_json::{json, Value};
 use viewer_fixture::*;
-
-const WAIT: Duration = Duration::from_secs(20);
+use viewer_scenario::*;
 
 fn find_chromium() -> PathBuf {
-    if let Some(p) = std::env::var_os("CHROMIUM") {
-        let p = PathBuf::from(p);
-        assert!(
-            p.is_file(),
-            "CHROMIUM={} is not a file: run .ci/test-deps to install Debian's chromium",
-            p.display()
-        );
-        return p;
-    }
-    let path = std::env::var_os("PATH").unwrap_or_default();
-    for dir in std::env::split_paths(&path) {
-        for name in ["chromium", "chromium-browser"] {
-            let p = dir.join(name);
-            if p.is_file() {
-                return p;
-            }
-        }
-    }
-    panic!(
-        "chromium is not installed: run .ci/test-deps (it installs Debian's chromium) \
-         or set CHROMIUM to the browser's path"
-    );
+    find_browser(
+        "CHROMIUM",
+        &["chromium", "chromium-browser"],
+        "Debian's chromium",
+    )
 }
 
 /// A headless Chromium and its DevTools pipe.
@@ -177,7 +159,19 @@ impl Page<'_> {
         self.browser.call(Some(&s), method, params)
     }
 
-    /// Evaluates a JavaScript expression and returns its JSON value.
+    fn mouse(&mut self, kind: &str, (x, y): (f64, f64), buttons: u32) {
+        self.call(
+            "Input.dispatchMouseEvent",
+            json!({"type": kind, "x": x, "y": y, "button": "left", "buttons": buttons, "clickCount": 1}),
+        );
+    }
+}
+
+impl Driver for Page<'_> {
+    fn navigate(&mut self, url: &str) {
+        self.call("Page.navigate", json!({"url": url}));
+    }
+
     fn eval(&mut self, expr: &str) -> Value {
         let r = self.call(
             "Runtime.evaluate",
@@ -189,76 +183,36 @@ impl Page<'_> {
         r["result"]["value"].clone()
     }
 
-    /// Polls `expr` until it is true.
-    fn wait_for(&mut self, what: &str, expr: &str) {
-        let end = Instant::now() + WAIT;
-        while self.eval(expr) != json!(true) {
-            assert!(Instant::now() < end, "timed out waiting for {what}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    /// A real mouse click at the centre of the element `selector` finds.
-    fn click(&mut self, selector: &str) {
-        let at = self.eval(&format!(
-            "(() => {{ const e = document.querySelector({sel}); if (!e) return null; \
-             const r = e.getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
-            sel = serde_json::to_string(selector).unwrap()
-        ));
-        let (x, y) = (
-            at[0]
-                .as_f64()
-                .unwrap_or_else(|| panic!("no element {selector}")),
-            at[1].as_f64().unwrap(),
-        );
+    fn click_at(&mut self, x: f64, y: f64) {
         self.call(
             "Input.dispatchMouseEvent",
             json!({"type": "mouseMoved", "x": x, "y": y}),
         );
-        for kind in ["mousePressed", "mouseReleased"] {
-            self.call(
-                "Input.dispatchMouseEvent",
-                json!({"type": kind, "x": x, "y": y, "button": "left", "clickCount": 1}),
-            );
-        }
+        self.mouse("mousePressed", (x, y), 1);
+        self.mouse("mouseReleased", (x, y), 0);
     }
-}
 
-impl Page<'_> {
-    /// Presses the left button at `from`, moves in steps to `to` and releases there.
+    fn wheel_at(&mut self, x: f64, y: f64, delta_y: f64) {
+        self.call(
+            "Input.dispatchMouseEvent",
+            json!({"type": "mouseWheel", "x": x, "y": y, "deltaX": 0, "deltaY": delta_y}),
+        );
+    }
+
     fn drag(&mut self, from: (f64, f64), to: (f64, f64)) {
-        let ev = |kind: &str, (x, y): (f64, f64)| json!({"type": kind, "x": x, "y": y, "button": "left", "buttons": 1, "clickCount": 1});
-        self.call("Input.dispatchMouseEvent", ev("mousePressed", from));
+        self.mouse("mousePressed", from, 1);
         for k in 1..=5 {
             let t = f64::from(k) / 5.0;
             let p = (from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t);
-            self.call("Input.dispatchMouseEvent", ev("mouseMoved", p));
+            self.mouse("mouseMoved", p, 1);
         }
-        self.call("Input.dispatchMouseEvent", ev("mouseReleased", to));
+        self.mouse("mouseReleased", to, 0);
     }
-}
 
-/// Standard base64 (the screenshot's encoding).
-fn base64_decode(s: &str) -> Vec<u8> {
-    let value = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => panic!("not base64: {c}"),
-    };
-    let mut out = Vec::with_capacity(s.len() * 3 / 4);
-    let (mut acc, mut bits) = (0u32, 0);
-    for c in s.bytes().filter(|c| *c != b'=') {
-        acc = (acc << 6) | u32::from(value(c));
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-        }
+    fn screenshot_png(&mut self) -> Vec<u8> {
+        let shot = self.call("Page.captureScreenshot", json!({"format": "png"}));
+        base64_decode(shot["data"].as_str().unwrap())
     }
-    out
 }
 
 #[test]
@@ -288,147 +242,8 @@ fn the_viewer_works_in_headless_chromium() {
     page.call("Runtime.enable", json!({}));
     page.call(
         "Emulation.setDeviceMetricsOverride",
-        json!({"width": 1400, "height": 900, "deviceScaleFactor": 1, "mobile": false}),
+        json!({"width": VIEWPORT.0, "height": VIEWPORT.1, "deviceScaleFactor": 1, "mobile": false}),
     );
-    let url = format!("{}/runs/{}", dock.url(), fx.runs[1]);
-    let t = Instant::now();
-    page.call("Page.navigate", json!({"url": url}));
-    page.wait_for(
-        "the page to load",
-        "document.readyState === 'complete' && document.querySelector('#map') !== null",
-    );
-    let loaded = t.elapsed();
-    let nav_ms = page.eval(
-        "(() => { const n = performance.getEntriesByType('navigation')[0]; \
-         return n ? n.loadEventEnd - n.startTime : null; })()",
-    );
-    eprintln!("page load: {loaded:?} to readyState complete; navigation timing {nav_ms} ms");
-
-    // Every department of the run is in the legend with its total length.
-    let legend = page.eval(
-        "[...document.querySelectorAll('#legend li')].map(li => \
-         [li.dataset.department, li.querySelector('.name').textContent, \
-          li.querySelector('.length').textContent])",
-    );
-    let legend = legend.as_array().unwrap();
-    let expected = lengths(&fx.maps[1]);
-    assert_eq!(legend.len(), expected.len(), "{legend:?}");
-    for (id, len) in &expected {
-        let name = DEPARTMENTS.iter().find(|d| d.0 == id).unwrap().1;
-        let row = legend
-            .iter()
-            .find(|r| r[0] == json!(id))
-            .unwrap_or_else(|| panic!("{id} missing from the legend"));
-        assert_eq!(row[1], json!(name));
-        assert_eq!(row[2], json!(format!("{len:.2} m")));
-    }
-    assert_eq!(
-        page.eval("document.querySelectorAll('.band').length"),
-        json!(fx.maps[1].sections.len())
-    );
-    // The store map image under the overlay loaded.
-    page.wait_for(
-        "the store map",
-        "(() => { const i = new Image(); i.src = document.querySelector('.store-map').getAttribute('href'); \
-         return i.decode().then(() => i.naturalWidth === 200, () => false); })()",
-    );
-
-    // Click the medicine section of shelf 0 side 2 (the fourth section) for its products.
-    let k = fx.maps[1]
-        .sections
-        .iter()
-        .position(|s| s.department == "medicine")
-        .unwrap();
-    let products = fx.maps[1]
-        .objects
-        .iter()
-        .filter(|o| o.department == "medicine" && o.shelf == 0 && o.side == 2)
-        .count();
-    assert!(products > 0);
-    page.click(&format!(".band[data-section=\"{k}\"]"));
-    page.wait_for(
-        "the section panel",
-        &format!("document.querySelectorAll('#products .product').length === {products}"),
-    );
-    let title = page.eval("document.querySelector('#panel .title').textContent");
-    assert_eq!(title, json!("Medicine"));
-    let extent = page.eval("document.querySelector('#panel .extent').textContent");
-    assert!(
-        extent.as_str().unwrap().contains("length 4.00 m"),
-        "{extent}"
-    );
-    let first = page.eval("document.querySelector('#products .product .name').textContent");
-    assert!(
-        first.as_str().unwrap().starts_with("Medicine item"),
-        "{first}"
-    );
-    page.wait_for(
-        "a crop image",
-        "[...document.querySelectorAll('#panel img.crop')].some(i => i.complete && i.naturalWidth > 0)",
-    );
-
-    // The driven path is hidden until toggled, and hidden again.
-    let shown = "getComputedStyle(document.getElementById('path')).display !== 'none'";
-    assert_eq!(page.eval(shown), json!(false));
-    page.click("#toggle-path");
-    page.wait_for("the path to show", shown);
-    page.click("#toggle-path");
-    page.wait_for("the path to hide", &format!("!({shown})"));
-    page.click("#toggle-path");
-    page.wait_for("the path to show again", shown);
-
-    // Zoom in with the button: the viewBox narrows.
-    let width = "document.getElementById('map').viewBox.baseVal.width";
-    let before = page.eval(width).as_f64().unwrap();
-    page.click("#zoom-in");
-    page.wait_for("zoom", &format!("{width} < {before} * 0.9"));
-    page.click("#zoom-reset");
-    page.wait_for("reset", &format!("Math.abs({width} - {before}) < 1e-6"));
-    // The wheel zooms about the pointer; a drag pans without selecting anything.
-    page.call(
-        "Input.dispatchMouseEvent",
-        json!({"type": "mouseWheel", "x": 500, "y": 450, "deltaX": 0, "deltaY": -120}),
-    );
-    page.wait_for("wheel zoom", &format!("{width} < {before} * 0.9"));
-    page.click("#zoom-reset");
-    let x = "document.getElementById('map').viewBox.baseVal.x";
-    let x0 = page.eval(x).as_f64().unwrap();
-    page.drag((500.0, 450.0), (650.0, 450.0));
-    page.wait_for("pan", &format!("{x} < {x0} - 0.5"));
-    assert_eq!(
-        page.eval("document.querySelector('#panel').dataset.section"),
-        json!(k.to_string()),
-        "a drag must not change the selected section"
-    );
-
-    // The changes since the first run are listed.
-    assert_eq!(
-        page.eval("document.querySelectorAll('#changes tbody tr').length"),
-        json!(fx_changes(&fx))
-    );
-
-    let shot = page.call("Page.captureScreenshot", json!({"format": "png"}));
-    let png = base64_decode(shot["data"].as_str().unwrap());
-    let img = image::load_from_memory(&png).unwrap();
-    assert_eq!((img.width(), img.height()), (1400, 900));
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/artifacts");
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("viewer.png"), &png).unwrap();
-    eprintln!(
-        "screenshot {} ({} bytes); test took {:?}",
-        dir.join("viewer.png").display(),
-        png.len(),
-        started.elapsed()
-    );
-}
-
-fn fx_changes(fx: &Fixture) -> usize {
-    semantic::changes::compare(
-        &fx.maps[0],
-        &fx.maps[1],
-        &semantic::changes::ChangeTolerances::default(),
-    )
-    .unwrap()
-    .changes
-    .len()
+    exercise(&mut page, &fx, &dock.url(), "viewer.png");
+    eprintln!("test took {:?}", started.elapsed());
 }

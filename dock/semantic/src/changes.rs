@@ -2,9 +2,10 @@
 //! shrank, appeared, disappeared or moved between two semantic maps of one store, per shelf side
 //! and store-wide.
 
-use crate::result::SemanticMap;
+use crate::result::{DepartmentSection, SemanticMap};
 use serde::{Deserialize, Serialize};
 use shared::geometry::Point2;
+use shared::stock::Stocking;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// How much difference counts as a change; below these a department is unchanged.
@@ -238,10 +239,113 @@ pub fn changes_csv(c: &Changes) -> String {
     out
 }
 
+/// What a perfect run of `like`'s store would have mapped of `truth`: the stocking's department
+/// sections, with `like`'s store, sides and departments (so [`compare`] treats it as a run).
+pub fn truth_map(truth: &Stocking, like: &SemanticMap) -> SemanticMap {
+    let sections = truth
+        .sides
+        .iter()
+        .flat_map(|side| {
+            side.sections.iter().map(|s| DepartmentSection {
+                shelf: side.shelf,
+                side: side.side,
+                department: s.department.clone(),
+                start_m: s.start_m,
+                end_m: s.end_m,
+            })
+        })
+        .collect();
+    SemanticMap {
+        version: like.version,
+        store: like.store.clone(),
+        run: format!("truth of {}", like.run),
+        departments: like.departments.clone(),
+        sides: like.sides.clone(),
+        sections,
+        objects: Vec::new(),
+    }
+}
+
+/// Detected run-to-run changes against the true ones (both from [`compare`], the truth's
+/// from [`truth_map`]s of the two stockings), per shelf side.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChangeScore {
+    /// Per-side changes in the truth.
+    pub true_changes: usize,
+    /// Per-side changes the runs show.
+    pub detected_changes: usize,
+    /// Detected changes with a true one of the same department on the same side in the same
+    /// direction (grew or appeared; shrank or disappeared; moved).
+    pub matched: usize,
+    pub precision: f64,
+    pub recall: f64,
+    /// Mean over the matched changes of |detected − true| change of length, metres.
+    pub mean_length_change_error_m: f64,
+    /// True changes no run showed, and changes shown that did not happen.
+    pub missed: Vec<Change>,
+    pub spurious: Vec<Change>,
+}
+
+/// Which way a change went, for matching: growing and appearing are one direction.
+fn direction(k: ChangeKind) -> u8 {
+    match k {
+        ChangeKind::Grew | ChangeKind::Appeared => 0,
+        ChangeKind::Shrank | ChangeKind::Disappeared => 1,
+        ChangeKind::Moved => 2,
+    }
+}
+
+/// Scores `detected` against `truth`, side by side (store-wide rows follow from those).
+pub fn score(detected: &Changes, truth: &Changes) -> ChangeScore {
+    let key = |c: &Change| {
+        c.shelf
+            .zip(c.side)
+            .map(|(shelf, side)| (shelf, side, c.department.clone(), direction(c.kind)))
+    };
+    let truth_by_key: BTreeMap<_, &Change> = truth
+        .changes
+        .iter()
+        .filter_map(|c| key(c).map(|k| (k, c)))
+        .collect();
+    let detected_by_key: BTreeMap<_, &Change> = detected
+        .changes
+        .iter()
+        .filter_map(|c| key(c).map(|k| (k, c)))
+        .collect();
+    let mut errors = Vec::new();
+    let mut spurious = Vec::new();
+    for (k, d) in &detected_by_key {
+        match truth_by_key.get(k) {
+            Some(t) => errors.push((d.delta_m() - t.delta_m()).abs()),
+            None => spurious.push((*d).clone()),
+        }
+    }
+    let missed: Vec<Change> = truth_by_key
+        .iter()
+        .filter(|(k, _)| !detected_by_key.contains_key(*k))
+        .map(|(_, t)| (*t).clone())
+        .collect();
+    let ratio = |a: usize, b: usize| if b == 0 { 1.0 } else { a as f64 / b as f64 };
+    ChangeScore {
+        true_changes: truth_by_key.len(),
+        detected_changes: detected_by_key.len(),
+        matched: errors.len(),
+        precision: ratio(errors.len(), detected_by_key.len()),
+        recall: ratio(errors.len(), truth_by_key.len()),
+        mean_length_change_error_m: if errors.is_empty() {
+            0.0
+        } else {
+            errors.iter().sum::<f64>() / errors.len() as f64
+        },
+        missed,
+        spurious,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::result::{DepartmentSection, RESULT_FORMAT_VERSION};
+    use crate::result::RESULT_FORMAT_VERSION;
     use crate::side::ShelfSide;
     use shared::catalog::Department;
 
@@ -383,6 +487,92 @@ mod tests {
         assert_eq!(all.kind, ChangeKind::Moved);
         // Centre (1, 0) before, (5, 1) after.
         assert!((all.shift_m.unwrap() - 17f64.sqrt()).abs() < 1e-9);
+    }
+
+    fn stocking(sections: &[(usize, &str, f64, f64)]) -> Stocking {
+        let side = |k: usize| shared::stock::SideStock {
+            shelf: 0,
+            side: k,
+            start: Point2::new(0.0, k as f64),
+            end: Point2::new(6.0, k as f64),
+            sections: sections
+                .iter()
+                .filter(|s| s.0 == k)
+                .map(|s| shared::stock::Section {
+                    department: s.1.into(),
+                    start_m: s.2,
+                    end_m: s.3,
+                })
+                .collect(),
+            facings: vec![],
+            glass: vec![],
+        };
+        Stocking {
+            version: 1,
+            map: "m.yaml".into(),
+            catalog: "c".into(),
+            sides: vec![side(0), side(1)],
+        }
+    }
+
+    #[test]
+    fn detected_changes_are_scored_against_the_restocked_truth() {
+        let tol = ChangeTolerances::default();
+        // Truth: soda grows 1 m into chips on side 0; flu slides along side 1.
+        let day1 = stocking(&[
+            (0, "soda", 0.0, 2.0),
+            (0, "chips", 2.0, 6.0),
+            (1, "flu", 0.0, 2.0),
+            (1, "pets", 2.0, 6.0),
+        ]);
+        let day2 = stocking(&[
+            (0, "soda", 0.0, 3.0),
+            (0, "chips", 3.0, 6.0),
+            (1, "pets", 0.0, 4.0),
+            (1, "flu", 4.0, 6.0),
+        ]);
+        // The runs: soda's growth seen as 0.8 m, chips' shrinking as 0.9 m, flu's move seen,
+        // and pets, which moved, seen to shrink.
+        let run1 = map(
+            "r1",
+            vec![
+                section(0, "soda", 0.0, 2.0),
+                section(0, "chips", 2.0, 6.0),
+                section(1, "flu", 0.0, 2.0),
+                section(1, "pets", 2.0, 6.0),
+            ],
+        );
+        let run2 = map(
+            "r2",
+            vec![
+                section(0, "soda", 0.0, 2.8),
+                section(0, "chips", 2.9, 6.0),
+                section(1, "pets", 0.0, 3.5),
+                section(1, "flu", 4.0, 6.0),
+            ],
+        );
+        let truth = compare(&truth_map(&day1, &run1), &truth_map(&day2, &run2), &tol).unwrap();
+        // soda grew, chips shrank, flu and pets moved.
+        assert_eq!(truth.changes.iter().filter(|c| c.side.is_some()).count(), 4);
+        let detected = compare(&run1, &run2, &tol).unwrap();
+        let s = score(&detected, &truth);
+        assert_eq!(s.true_changes, 4);
+        assert_eq!(s.detected_changes, 4);
+        assert_eq!(s.matched, 3);
+        assert_eq!(s.spurious.len(), 1);
+        assert_eq!(s.spurious[0].department, "pets");
+        assert_eq!(s.missed.len(), 1);
+        assert_eq!(
+            (s.missed[0].department.as_str(), s.missed[0].kind),
+            ("pets", ChangeKind::Moved)
+        );
+        assert!((s.precision - 0.75).abs() < 1e-12 && (s.recall - 0.75).abs() < 1e-12);
+        // |0.8 − 1| for soda, |−0.9 − (−1)| for chips, 0 for flu: 0.1 m on average.
+        assert!((s.mean_length_change_error_m - 0.1).abs() < 1e-9, "{s:?}");
+        // A perfect run scores 1, 1, 0.
+        let perfect = score(&truth, &truth);
+        assert_eq!((perfect.precision, perfect.recall), (1.0, 1.0));
+        assert_eq!(perfect.mean_length_change_error_m, 0.0);
     }
 
     #[test]

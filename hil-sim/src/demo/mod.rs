@@ -346,6 +346,12 @@ pub fn run(cfg: &DemoConfig) -> Result<Outcome> {
                 std::fs::write(&path, serde_json::to_string_pretty(&changes)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
                 print!("{}", results::render_changes(&changes));
+                let prev = day_run(&out, stage.day - 1)?;
+                let score = results::score_changes(cfg, prev, r, &changes)?;
+                let path = cfg.day_dir(stage.day).join("changes_score.json");
+                std::fs::write(&path, serde_json::to_string_pretty(&score)? + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+                print!("{}", results::render_change_score(&score));
             }
             StageKind::Serve => {
                 out.stage_times

@@ -7,6 +7,7 @@ use super::store::Store;
 use super::DemoConfig;
 use crate::run::Report;
 use anyhow::{Context, Result};
+use semantic::changes::{self, ChangeScore, Changes};
 use semantic::eval::Evaluation;
 use serde::Deserialize;
 use std::fmt::Write as _;
@@ -131,6 +132,64 @@ pub fn render(f: &Figures) -> String {
     let _ = writeln!(s, "semantic map: {}", f.semantic_map.display());
     let _ = writeln!(s, "evaluation:   {}", f.evaluation_json.display());
     s
+}
+
+/// Scores the dock's changes from `prev`'s run to `run`'s (`detected`, as its changes API
+/// gives them) against the truth: the same comparison of the two days' stockings.
+pub fn score_changes(
+    cfg: &DemoConfig,
+    prev: &DayRun,
+    run: &DayRun,
+    detected: &serde_json::Value,
+) -> Result<ChangeScore> {
+    let load = |r: &DayRun| {
+        let path = dock::jobs::semantic::run_dir(&cfg.dock_dir(), r.dock_id).join("semantic.json");
+        semantic::SemanticMap::load(&path)
+            .with_context(|| format!("cannot load the semantic map {}", path.display()))
+    };
+    let (before, after) = (load(prev)?, load(run)?);
+    let detected: Changes = serde_json::from_value(detected.clone())
+        .context("the dock's changes are not a changes object")?;
+    let truth_before = crate::stock::load_stocking(&cfg.stock_path(prev.day))?;
+    let truth_after = crate::stock::load_stocking(&cfg.stock_path(run.day))?;
+    let truth = changes::compare(
+        &changes::truth_map(&truth_before, &before),
+        &changes::truth_map(&truth_after, &after),
+        &detected.tolerances,
+    )?;
+    Ok(changes::score(&detected, &truth))
+}
+
+/// The change score as the demo prints it.
+pub fn render_change_score(s: &ChangeScore) -> String {
+    let mut out = format!(
+        "Changes against the restock truth (per shelf side):\n  \
+         {} true, {} detected, {} right: precision {:.2}, recall {:.2}, \
+         length change off by {:.2} m on average\n",
+        s.true_changes,
+        s.detected_changes,
+        s.matched,
+        s.precision,
+        s.recall,
+        s.mean_length_change_error_m
+    );
+    let line = |c: &semantic::changes::Change| {
+        format!(
+            "shelf {} side {} {} {} ({:+.2} m)",
+            c.shelf.unwrap_or_default(),
+            c.side.unwrap_or_default(),
+            c.department_name,
+            c.kind.as_str(),
+            c.delta_m()
+        )
+    };
+    for c in &s.missed {
+        let _ = writeln!(out, "  missed:   {}", line(c));
+    }
+    for c in &s.spurious {
+        let _ = writeln!(out, "  spurious: {}", line(c));
+    }
+    out
 }
 
 /// The run-to-run changes (C4's `/api/v1/runs/{id}/changes`) one line each: the object's
