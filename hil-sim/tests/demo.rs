@@ -1,7 +1,11 @@
-//! `hil-sim demo` end to end on the corner shop, up to the robot's upload: the plan, the HIL
-//! report and the dock's data land in the demo folder, and the dock stored every segment of the
-//! run under the header's run id. Needs the `robot` binary built (`cargo build -p robot`).
+//! `hil-sim demo` end to end on the corner shop: the plan, the HIL report and the dock's data
+//! land in the demo folder, the dock stored every segment of the run under the header's run id
+//! and processed it; then the folder's dock is served again and headless Chromium opens the
+//! run's page: every department of the ground truth is in the legend, and clicking a section
+//! lists its products (screenshot `target/artifacts/demo-viewer.png`). Needs the `robot` binary
+//! built (`cargo build -p robot`) and Debian's `chromium` (`.ci/test-deps`).
 
+use browser_driver::Driver;
 use clap::Parser;
 use hil_sim::demo::{run, DemoArgs, DemoConfig, ROBOT_NAME, STORE_NAME};
 
@@ -137,4 +141,68 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
     }
     let overall = eval["overall_department_error"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&overall), "{overall}");
+
+    // The processed demo run in a real browser, served again from the demo's folder.
+    let truth = hil_sim::stock::load_stocking(&out.join("stock.json")).unwrap();
+    let truth_departments: std::collections::BTreeSet<String> = truth
+        .sides
+        .iter()
+        .flat_map(|s| s.sections.iter().map(|x| x.department.clone()))
+        .collect();
+    // The section with the most products on the run's semantic map, to click.
+    let map = semantic::SemanticMap::load(
+        &dock::jobs::semantic::run_dir(&out.join("dock"), day.dock_id).join("semantic.json"),
+    )
+    .unwrap();
+    let on = |s: &semantic::result::DepartmentSection| {
+        map.objects
+            .iter()
+            .filter(|o| {
+                o.shelf == s.shelf
+                    && o.side == s.side
+                    && o.along_m >= s.start_m
+                    && o.along_m < s.end_m
+            })
+            .count()
+    };
+    let (k, section) = map
+        .sections
+        .iter()
+        .enumerate()
+        .max_by_key(|(_, s)| on(s))
+        .unwrap();
+    assert!(on(section) > 0, "no section has products");
+    let name = map.department_name(&section.department).to_string();
+    drop(db);
+    let dock = hil_sim::demo::dock::Dock::open(&out.join("dock"), 0).unwrap();
+    let mut page = browser_driver::Chromium::launch();
+    page.navigate(&format!("{}/runs/{}", dock.url(), day.dock_id));
+    page.wait_for(
+        "the run page",
+        "document.readyState === 'complete' && document.querySelector('#legend li') !== null",
+    );
+    let legend =
+        page.eval("[...document.querySelectorAll('#legend li')].map(li => li.dataset.department)");
+    let legend: Vec<String> = serde_json::from_value(legend).unwrap();
+    for d in &truth_departments {
+        assert!(
+            legend.contains(d),
+            "{d} of the stocking is not in the legend {legend:?}"
+        );
+    }
+    page.click(&format!(".band[data-section=\"{k}\"]"));
+    page.wait_for(
+        "the section's products",
+        "document.querySelectorAll('#products .product').length > 0",
+    );
+    let title = page.eval("document.querySelector('#panel .title').textContent");
+    assert_eq!(title, serde_json::json!(name));
+    let png = page.screenshot_png();
+    let shot = browser_driver::artifacts_dir().join("demo-viewer.png");
+    std::fs::write(&shot, &png).unwrap();
+    eprintln!(
+        "section {k} ({name}) clicked; screenshot {}",
+        shot.display()
+    );
+    dock.stop().unwrap();
 }

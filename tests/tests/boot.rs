@@ -122,16 +122,21 @@ camera_timeout_s = 5.0
     RobotConfig::parse(&text, &dir.join("robot.toml")).unwrap()
 }
 
-#[test]
-fn a_missed_window_and_a_failed_self_check_are_listed_by_the_dock() {
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("dock");
+/// A dock on `dir/dock` that knows robot r1; returns it and r1's token.
+fn dock_with_robot(dir: &Path) -> (Dock, String) {
+    let data = dir.join("dock");
     std::fs::create_dir_all(&data).unwrap();
     let token = {
         let conn = dock::db::open(&dock::server::db_path(&data)).unwrap();
         dock::auth::add_robot(&conn, "r1").unwrap()
     };
-    let dock = Dock::start(&data);
+    (Dock::start(&data), token)
+}
+
+#[test]
+fn a_missed_window_and_a_failed_self_check_are_listed_by_the_dock() {
+    let dir = tempfile::tempdir().unwrap();
+    let (dock, token) = dock_with_robot(dir.path());
     let missing = dir.path().join("no-such-device");
     let cfg = config(
         dir.path(),
@@ -157,20 +162,12 @@ fn a_missed_window_and_a_failed_self_check_are_listed_by_the_dock() {
         DayOutcome::CheckFailed(..)
     ));
 
-    let agent = ureq::Agent::new_with_defaults();
-    let body = agent
-        .get(format!("{}/api/v1/reports", dock.url))
-        .call()
-        .unwrap()
-        .body_mut()
-        .read_to_string()
-        .unwrap();
-    let reports: Vec<serde_json::Value> = serde_json::from_str(&body).unwrap();
+    let reports = list_reports(&dock.url);
     let kinds: Vec<&str> = reports
         .iter()
         .map(|r| r["kind"].as_str().unwrap())
         .collect();
-    assert_eq!(kinds, ["missed_window", "self_check_failed"], "{body}");
+    assert_eq!(kinds, ["missed_window", "self_check_failed"], "{reports:?}");
     for r in &reports {
         assert_eq!(r["robot"], "r1");
         assert_eq!(r["store"], "s1");
@@ -224,13 +221,7 @@ fn list_reports(url: &str) -> Vec<serde_json::Value> {
 #[test]
 fn reports_the_dock_refused_wait_in_the_outbox_and_arrive_once_in_order() {
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("dock");
-    std::fs::create_dir_all(&data).unwrap();
-    let token = {
-        let conn = dock::db::open(&dock::server::db_path(&data)).unwrap();
-        dock::auth::add_robot(&conn, "r1").unwrap()
-    };
-    let dock = Dock::start(&data);
+    let (dock, token) = dock_with_robot(dir.path());
     let missing = dir.path().join("no-such-device");
     // A token the dock does not know: every report is refused with 401 and kept.
     let cfg = config(

@@ -2,57 +2,14 @@
 //! page, check the legend against the run's semantic map, click a section and wait for its
 //! products and a crop image, toggle the driven path, zoom with the button and the wheel, pan
 //! by dragging, check the changes table, and save a screenshot under `target/artifacts/`.
-//! Each browser test supplies a [`Driver`] speaking its browser's protocol.
+//! Each browser test runs it through its browser's [`Driver`].
 
-use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
-use serde_json::{json, Value};
+use browser_driver::{artifacts_dir, Driver, VIEWPORT};
+use serde_json::json;
 
 use crate::viewer_fixture::{lengths, Fixture, DEPARTMENTS};
-
-pub const WAIT: Duration = Duration::from_secs(20);
-/// The viewport every browser test sets, CSS pixels.
-pub const VIEWPORT: (u32, u32) = (1400, 900);
-
-/// One browser page, driven with real input events.
-pub trait Driver {
-    /// Loads `url` and returns once the document has loaded.
-    fn navigate(&mut self, url: &str);
-    /// The JSON value of a JavaScript expression (promises awaited).
-    fn eval(&mut self, expr: &str) -> Value;
-    /// A left click at a viewport point.
-    fn click_at(&mut self, x: f64, y: f64);
-    /// A mouse wheel turn at a viewport point (negative `delta_y` scrolls up).
-    fn wheel_at(&mut self, x: f64, y: f64, delta_y: f64);
-    /// Presses the left button at `from`, moves in steps to `to` and releases there.
-    fn drag(&mut self, from: (f64, f64), to: (f64, f64));
-    /// The viewport as PNG bytes.
-    fn screenshot_png(&mut self) -> Vec<u8>;
-
-    /// Polls `expr` until it is true.
-    fn wait_for(&mut self, what: &str, expr: &str) {
-        let end = Instant::now() + WAIT;
-        while self.eval(expr) != json!(true) {
-            assert!(Instant::now() < end, "timed out waiting for {what}");
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-
-    /// A click at the centre of the element `selector` finds.
-    fn click(&mut self, selector: &str) {
-        let at = self.eval(&format!(
-            "(() => {{ const e = document.querySelector({sel}); if (!e) return null; \
-             const r = e.getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; }})()",
-            sel = serde_json::to_string(selector).unwrap()
-        ));
-        let x = at[0]
-            .as_f64()
-            .unwrap_or_else(|| panic!("no element {selector}"));
-        let y = at[1].as_f64().unwrap();
-        self.click_at(x, y);
-    }
-}
 
 fn changes_of(fx: &Fixture) -> usize {
     semantic::changes::compare(
@@ -187,62 +144,11 @@ pub fn exercise(page: &mut impl Driver, fx: &Fixture, dock_url: &str, shot: &str
     let png = page.screenshot_png();
     let img = image::load_from_memory(&png).unwrap();
     assert_eq!((img.width(), img.height()), VIEWPORT);
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/artifacts");
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = artifacts_dir();
     std::fs::write(dir.join(shot), &png).unwrap();
     eprintln!(
         "screenshot {} ({} bytes)",
         dir.join(shot).display(),
         png.len()
-    );
-}
-
-/// Standard base64 (how both protocols carry screenshots).
-pub fn base64_decode(s: &str) -> Vec<u8> {
-    let value = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        b'/' => 63,
-        _ => panic!("not base64: {c}"),
-    };
-    let mut out = Vec::with_capacity(s.len() * 3 / 4);
-    let (mut acc, mut bits) = (0u32, 0);
-    for c in s.bytes().filter(|c| *c != b'=') {
-        acc = (acc << 6) | u32::from(value(c));
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-        }
-    }
-    out
-}
-
-/// The first browser binary named `names` on PATH, or `$var`'s.
-pub fn find_browser(var: &str, names: &[&str], install: &str) -> PathBuf {
-    if let Some(p) = std::env::var_os(var) {
-        let p = PathBuf::from(p);
-        assert!(
-            p.is_file(),
-            "{var}={} is not a file: run .ci/test-deps to install {install}",
-            p.display()
-        );
-        return p;
-    }
-    let path = std::env::var_os("PATH").unwrap_or_default();
-    for dir in std::env::split_paths(&path) {
-        for name in names {
-            let p = dir.join(name);
-            if p.is_file() {
-                return p;
-            }
-        }
-    }
-    panic!(
-        "{} is not installed: run .ci/test-deps (it installs {install}) or set {var} to the \
-         browser's path",
-        names[0]
     );
 }

@@ -13,6 +13,7 @@ use std::time::Duration;
 /// A dock serving on a thread of its own until [`Dock::stop`].
 pub struct Dock {
     addr: SocketAddr,
+    /// The demo robot's token; empty for a dock [`Dock::open`]ed again.
     pub token: String,
     pub data_dir: PathBuf,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
@@ -31,9 +32,18 @@ impl Dock {
             add_store_profile(&conn, &data_dir, STORE_NAME, store, cfg)?;
             token
         };
+        let mut dock = Self::open(&data_dir, cfg.port)?;
+        dock.token = token;
+        println!("dock: {} (data {})", dock.url(), dock.data_dir.display());
+        Ok(dock)
+    }
 
-        let listener = std::net::TcpListener::bind(("127.0.0.1", cfg.port))
-            .with_context(|| format!("cannot listen on 127.0.0.1:{}", cfg.port))?;
+    /// Serves an existing dock folder on loopback `port` (0: any free port), as
+    /// `dock serve --data DIR` does: what a finished demo's `DIR/dock` shows again.
+    pub fn open(data_dir: &Path, port: u16) -> Result<Self> {
+        let data_dir = data_dir.to_path_buf();
+        let listener = std::net::TcpListener::bind(("127.0.0.1", port))
+            .with_context(|| format!("cannot listen on 127.0.0.1:{port}"))?;
         listener
             .set_nonblocking(true)
             .context("cannot make the listener non-blocking")?;
@@ -46,7 +56,7 @@ impl Dock {
             .context("cannot start the dock's thread")?;
         let dock = Self {
             addr,
-            token,
+            token: String::new(),
             data_dir,
             stop: Some(stop_tx),
             thread: Some(thread),
@@ -54,7 +64,6 @@ impl Dock {
         dock.api()
             .wait_up(Duration::from_secs(10))
             .context("the dock did not come up")?;
-        println!("dock: {} (data {})", dock.url(), dock.data_dir.display());
         Ok(dock)
     }
 
