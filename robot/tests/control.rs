@@ -425,3 +425,58 @@ fn a_logged_cycle_allocates_nothing_after_start_up() {
     assert!(allocs() > counted, "the counter sees allocations");
     drop(probe);
 }
+
+/// Pressed sideways against a wall (as a corner taken too fast can leave it), the robot turns
+/// its back to the wall, creeps off and drives on, instead of stopping in front of it for ever.
+#[test]
+fn a_robot_pressed_sideways_against_a_wall_gets_off_it_and_drives_on() {
+    let cfg = ControlConfig::default();
+    let mut tour = tour();
+    // Heading −y at x = 0.33 m: the west wall's face (x = 0.10 m) is 0.23 m to the right,
+    // inside the 0.25 m body.
+    tour.dock = Pose2::new(0.33, 4.0, -std::f64::consts::FRAC_PI_2);
+    tour.waypoints = [(0.6, 3.0), (0.6, 2.2), (2.5, 2.2), (3.5, 2.5)]
+        .iter()
+        .map(|&(x, y)| Waypoint {
+            x,
+            y,
+            theta: 0.0,
+            kind: WaypointKind::Transit,
+            segment: None,
+        })
+        .collect();
+    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
+    let mut w = World {
+        pose: tour.dock,
+        counts: [0.0; 2],
+        grid: room(),
+    };
+    let mut scan = LaserScan::default();
+    let mut reached = Vec::new();
+    for k in 1..=40 * 30 {
+        let t = k * PERIOD;
+        w.scan(&cfg, t, &mut scan);
+        let out = c.step(&CycleInput {
+            now_ns: t,
+            scan: Some(&scan),
+            encoders: Some((t, w.encoders())),
+            device_fault: false,
+        });
+        w.step(&cfg, &out, PERIOD as f64 * 1e-9);
+        for e in &out.events {
+            if let Event::Waypoint(FollowEvent::Reached(i)) = e {
+                reached.push(*i);
+            }
+        }
+        // The ideal world lets it drive through walls: it must not try.
+        assert!(w.pose.x > 0.3, "into the wall at {:?}", w.pose);
+        if reached.contains(&2) {
+            break;
+        }
+    }
+    assert!(
+        reached.contains(&2),
+        "stuck at {:?}; reached {reached:?}",
+        w.pose
+    );
+}

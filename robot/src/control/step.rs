@@ -515,26 +515,54 @@ impl Controller {
     /// Stuck in front of something that does not move (a box, a shelf corner the path hugs):
     /// turn toward the most open heading on the target's side and creep out along it, so the
     /// avoidance gets a fresh start outside the obstacle's safety zone. Turning in place is safe
-    /// for a round footprint unless something already touches it; creeping only happens along a
-    /// heading free for a body length, and not while the emergency stop holds.
+    /// for a round footprint; creeping only happens along a heading free for a body length, and
+    /// not while the emergency stop holds. Touching something, it backs off what is ahead, or
+    /// turns its back to what touches it from the side and creeps away.
     fn unstick(&self, pose: Pose2, target: Point2, dt: f64, stop: bool) -> Twist {
         let p = self.hl.params();
         let r = p.robot_radius_m;
         let touching = |o: &&Point2| o.x * o.x + o.y * o.y < r * r;
+        let (dv, dw) = (p.max_accel_mps2 * dt, p.max_angular_accel_radps2 * dt);
+        let limited = |v: f64, w: f64| Twist {
+            v_mps: v.clamp(self.twist.v_mps - dv, self.twist.v_mps + dv),
+            w_radps: w.clamp(self.twist.w_radps - dw, self.twist.w_radps + dw),
+        };
         if self.obstacles.iter().any(|o| touching(&o)) {
-            // Pressed against something: back straight off it when all of it is ahead and
-            // the map is free behind (the laser does not see there), else stay put.
             let ahead = self.obstacles.iter().filter(touching).all(|o| o.x > 0.0);
-            let back = if ahead && self.free_behind(pose) {
-                -UNSTICK_SPEED_MPS
+            if ahead {
+                // Pressed against something ahead: back straight off it when the map is free
+                // behind (the laser does not see there), else stay put.
+                let back = if self.free_behind(pose) {
+                    -UNSTICK_SPEED_MPS
+                } else {
+                    0.0
+                };
+                return limited(back, 0.0);
+            }
+            // Pressed from the side or behind: turn on the spot until what touches is behind
+            // (a round body turning in place pushes no further into it), then creep away from
+            // it while nothing stands in the way ahead.
+            let (sx, sy) = self
+                .obstacles
+                .iter()
+                .filter(touching)
+                .fold((0.0, 0.0), |(x, y), o| {
+                    let n = o.x.hypot(o.y).max(1e-9);
+                    (x + o.x / n, y + o.y / n)
+                });
+            let away = wrap_angle(sy.atan2(sx) + std::f64::consts::PI);
+            let w_des = (away / p.eta_s).clamp(-p.max_angular_radps, p.max_angular_radps);
+            let behind = self.obstacles.iter().filter(touching).all(|o| o.x < 0.0);
+            let clear_ahead = self
+                .obstacles
+                .iter()
+                .all(|o| !(o.x > 0.0 && o.x < r + UNSTICK_BACK_M && o.y.abs() < r));
+            let v_des = if behind && away.abs() < 0.25 && clear_ahead {
+                UNSTICK_SPEED_MPS
             } else {
                 0.0
             };
-            let dv = p.max_accel_mps2 * dt;
-            return Twist {
-                v_mps: back.clamp(self.twist.v_mps - dv, self.twist.v_mps + dv),
-                w_radps: 0.0,
-            };
+            return limited(v_des, w_des);
         }
         let bearing = target.y.atan2(target.x);
         // The open heading (free for a body length) nearest the target's bearing; failing any,
@@ -560,11 +588,7 @@ impl Controller {
         } else {
             0.0
         };
-        let (dv, dw) = (p.max_accel_mps2 * dt, p.max_angular_accel_radps2 * dt);
-        Twist {
-            v_mps: v_des.clamp(self.twist.v_mps - dv, self.twist.v_mps + dv),
-            w_radps: w_des.clamp(self.twist.w_radps - dw, self.twist.w_radps + dw),
-        }
+        limited(v_des, w_des)
     }
 
     /// Whether the static map is free where backing off a body length would take the robot.
