@@ -59,6 +59,8 @@ fn the_demo_plans_drives_and_uploads_into_its_folder() {
     )
     .unwrap();
     assert!(report["camera_frames"].as_u64().unwrap() > 0, "{report}");
+    // The robot drove the whole tour (a robot stuck on a wall once ran into the time limit here).
+    assert_eq!(report["finished"], serde_json::json!(true), "{report}");
 
     assert_eq!(outcome.runs.len(), 1);
     let day = &outcome.runs[0];

@@ -120,6 +120,18 @@ impl World {
     }
 }
 
+/// A controller on [`room`] for `tour` (seed 1) and an ideal world whose laser sees `world`,
+/// the robot at the tour's dock.
+fn start(tour: &Tour, cfg: &ControlConfig, world: OccupancyGrid) -> (Controller, World) {
+    let c = Controller::new(&room(), tour, cfg.clone(), 1, 0).unwrap();
+    let w = World {
+        pose: tour.dock,
+        counts: [0.0; 2],
+        grid: world,
+    };
+    (c, w)
+}
+
 /// Runs up to `cycles`; `feed_scans` false starves the laser input; cycles in `fault` report a
 /// device fault.
 fn drive(
@@ -148,12 +160,7 @@ fn drive_in(
     mut watch: impl FnMut(Pose2),
 ) -> (Vec<CycleOutput>, World) {
     let tour = tour();
-    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
-    let mut w = World {
-        pose: tour.dock,
-        counts: [0.0; 2],
-        grid: world,
-    };
+    let (mut c, mut w) = start(&tour, &cfg, world);
     let mut scan = LaserScan::default();
     let mut outs = Vec::new();
     for k in 1..=cycles {
@@ -367,12 +374,7 @@ fn a_logged_cycle_allocates_nothing_after_start_up() {
     .unwrap();
     let writer = RunLogWriter::create(dir.path(), header, WriterConfig::default()).unwrap();
     let mut sink = RunLogSink::new(writer);
-    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
-    let mut w = World {
-        pose: tour.dock,
-        counts: [0.0; 2],
-        grid: room(),
-    };
+    let (mut c, mut w) = start(&tour, &cfg, room());
     let mut scan = LaserScan::default();
     let (warm_up, measured) = (100u64, 300u64);
     let mut loop_allocs = 0;
@@ -445,12 +447,7 @@ fn a_robot_pressed_sideways_against_a_wall_gets_off_it_and_drives_on() {
             segment: None,
         })
         .collect();
-    let mut c = Controller::new(&room(), &tour, cfg.clone(), 1, 0).unwrap();
-    let mut w = World {
-        pose: tour.dock,
-        counts: [0.0; 2],
-        grid: room(),
-    };
+    let (mut c, mut w) = start(&tour, &cfg, room());
     let mut scan = LaserScan::default();
     let mut reached = Vec::new();
     for k in 1..=40 * 30 {

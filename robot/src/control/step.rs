@@ -528,20 +528,19 @@ impl Controller {
             w_radps: w.clamp(self.twist.w_radps - dw, self.twist.w_radps + dw),
         };
         if self.obstacles.iter().any(|o| touching(&o)) {
-            let ahead = self.obstacles.iter().filter(touching).all(|o| o.x > 0.0);
-            if ahead {
-                // Pressed against something ahead: back straight off it when the map is free
-                // behind (the laser does not see there), else stay put.
-                let back = if self.free_behind(pose) {
-                    -UNSTICK_SPEED_MPS
-                } else {
-                    0.0
-                };
-                return limited(back, 0.0);
+            // Pressed against something within 45° of straight ahead: back straight off it
+            // when the map is free behind (the laser does not see there).
+            let ahead = self
+                .obstacles
+                .iter()
+                .filter(touching)
+                .all(|o| o.x > o.y.abs());
+            if ahead && self.free_behind(pose) {
+                return limited(-UNSTICK_SPEED_MPS, 0.0);
             }
-            // Pressed from the side or behind: turn on the spot until what touches is behind
-            // (a round body turning in place pushes no further into it), then creep away from
-            // it while nothing stands in the way ahead.
+            // Otherwise (touched from the side or behind, or no room to back): turn on the
+            // spot until what touches is behind (a round body turning in place pushes no
+            // further into it), then creep away from it while nothing stands in the way ahead.
             let (sx, sy) = self
                 .obstacles
                 .iter()

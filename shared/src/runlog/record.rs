@@ -138,29 +138,20 @@ impl Ranges {
     /// [`Ranges::from_metres`] into this value's buffer: a caller that recycles its `Ranges`
     /// allocates nothing per scan as long as the kind of ranges does not change.
     pub fn set_from_metres(&mut self, ranges: &[f32]) {
-        if let Ranges::Millimetres(mm) = self {
-            mm.clear();
-            mm.reserve(ranges.len());
-            let whole = ranges.iter().all(|&r| match whole_millimetres(r) {
-                Some(v) => {
-                    mm.push(v);
-                    true
-                }
-                None => false,
-            });
-            if whole {
-                return;
+        // Which kind first, so a buffer of the other kind is replaced with one allocation.
+        let whole = ranges.iter().all(|&r| whole_millimetres(r).is_some());
+        let mm = ranges.iter().map(|&r| whole_millimetres(r).unwrap_or(0));
+        match (whole, &mut *self) {
+            (true, Ranges::Millimetres(v)) => {
+                v.clear();
+                v.extend(mm);
             }
-        } else if let Some(mm) = ranges.iter().map(|&r| whole_millimetres(r)).collect() {
-            *self = Ranges::Millimetres(mm);
-            return;
-        }
-        match self {
-            Ranges::Metres(m) => {
-                m.clear();
-                m.extend_from_slice(ranges);
+            (true, Ranges::Metres(_)) => *self = Ranges::Millimetres(mm.collect()),
+            (false, Ranges::Metres(v)) => {
+                v.clear();
+                v.extend_from_slice(ranges);
             }
-            Ranges::Millimetres(_) => *self = Ranges::Metres(ranges.to_vec()),
+            (false, Ranges::Millimetres(_)) => *self = Ranges::Metres(ranges.to_vec()),
         }
     }
 
