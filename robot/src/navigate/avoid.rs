@@ -79,6 +79,17 @@ impl HlParams {
     /// Replaces every value that would break the geometry (non-finite, negative, zero where a
     /// division or a disc needs it) by its default.
     fn sanitized(self) -> Self {
+        let mut s = self.sanitized_values();
+        // The default's reasoning at any speed: with `tau >= v_max / a_max` the `free/tau`
+        // profile never asks for more braking than the deceleration limit allows (a tour
+        // driven at 1 m/s with tau = 1 s overshot corners into the wall).
+        if s.max_accel_mps2 > 0.0 {
+            s.tau_s = s.tau_s.max(s.max_speed_mps / s.max_accel_mps2);
+        }
+        s
+    }
+
+    fn sanitized_values(self) -> Self {
         let d = Self::default();
         let positive = |v: f64, def: f64| if v.is_finite() && v > 0.0 { v } else { def };
         let non_negative = |v: f64, def: f64| if v.is_finite() && v >= 0.0 { v } else { def };
@@ -655,6 +666,22 @@ mod tests {
 
     fn hl() -> Hl {
         Hl::new(HlParams::default())
+    }
+
+    #[test]
+    fn tau_keeps_the_speed_profile_within_the_braking_limit_at_any_speed() {
+        // The default: 0.5 m/s over 0.5 m/s² is the default 1 s.
+        assert_eq!(hl().params().tau_s, 1.0);
+        let fast = Hl::new(HlParams {
+            max_speed_mps: 1.0,
+            ..HlParams::default()
+        });
+        assert_eq!(fast.params().tau_s, 2.0);
+        let slow = Hl::new(HlParams {
+            max_speed_mps: 0.2,
+            ..HlParams::default()
+        });
+        assert_eq!(slow.params().tau_s, 1.0, "a longer tau is kept");
     }
 
     /// Brute force: smallest positive root of |t·u − q| = R along every heading.
