@@ -402,3 +402,83 @@ fn the_self_check_passes_on_hil_sim_devices_and_fails_on_a_low_battery() {
     lidar_fake.stop().unwrap();
     motor_fake.stop().unwrap();
 }
+
+/// A tour's run log the dock did not get (it was down) stays under `LOG_DIR/runlog/`, beside
+/// the next tour's folder, and goes to the dock at the next boot.
+#[test]
+fn a_run_log_the_dock_missed_is_uploaded_at_the_next_boot() {
+    let dir = tempfile::tempdir().unwrap();
+    let (dock, token) = dock_with_robot(dir.path());
+    let missing = dir.path().join("no-such-device");
+    let cfg = config(
+        dir.path(),
+        &missing,
+        &missing,
+        None,
+        &dock.url,
+        &token,
+        11.0,
+    );
+    // An earlier tour's finished log, as `robot drive` leaves it when the upload fails.
+    let old = cfg.log_dir.join("runlog").join("20261211T063000Z");
+    let control = robot::control::step::ControlConfig::default();
+    let tour: shared::tour::Tour = serde_json::from_str(
+        r#"{"version":1,"map":"m.yaml","mode":"line","dock":{"x":0,"y":0,"theta":0},
+            "offset_m":0.61,"spacing_m":0.25,"robot_radius_m":0.25,"segments":[],
+            "connections":[],"waypoints":[],"shelf_length_m":0,"connection_length_m":0,
+            "total_length_m":0}"#,
+    )
+    .unwrap();
+    let header = robot::runlog::header::build(
+        robot::runlog::header::RunIdentity {
+            robot_id: "r1".into(),
+            run_id: "r1-20261211T063000Z".into(),
+            store_id: "s1".into(),
+            map_hash: "00".into(),
+            map_path: "store.yaml".into(),
+            start_wall_clock: "2026-12-11T06:30:00Z".into(),
+            start_monotonic_ns: 0,
+        },
+        &control,
+        &tour,
+        1,
+        0,
+        robot::runlog::header::default_camera(),
+    )
+    .unwrap();
+    let writer = robot::runlog::writer::RunLogWriter::create(
+        &old,
+        header,
+        robot::runlog::writer::WriterConfig::default(),
+    )
+    .unwrap();
+    writer.finish(shared::runlog::EndReason::Finished).unwrap();
+    assert_eq!(
+        robot::upload::find_segments(std::slice::from_ref(&old))
+            .unwrap()
+            .len(),
+        1
+    );
+
+    let clock = TestClock::new("2026-12-14T09:00:00Z".parse().unwrap());
+    let stop = AtomicBool::new(false);
+    let day = DayLoop {
+        cfg: &cfg,
+        clock: &clock,
+        stop: &stop,
+        tour: dir.path().join("tour.json"),
+    };
+    assert!(matches!(day.run_day().unwrap(), DayOutcome::Missed(_)));
+    let conn = dock::db::open(&dock::server::db_path(&dir.path().join("dock"))).unwrap();
+    let (runs, segments): (i64, i64) = conn
+        .query_row(
+            "SELECT (SELECT COUNT(*) FROM runs WHERE name = 'r1-20261211T063000Z'),
+                    (SELECT COUNT(*) FROM segments)",
+            [],
+            |r| Ok((r.get(0)?, r.get(1)?)),
+        )
+        .unwrap();
+    assert_eq!((runs, segments), (1, 1));
+    // Deleted on the robot only after the dock's receipt.
+    assert!(robot::upload::find_segments(&[old]).unwrap().is_empty());
+}

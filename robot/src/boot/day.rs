@@ -136,6 +136,29 @@ impl DayLoop<'_> {
         Ok(())
     }
 
+    /// Uploads the segments of earlier tours still under `LOG_DIR/runlog` (the dock was down
+    /// after them). A failure only leaves them for the next boot or `robot upload`.
+    fn upload_pending(&self) {
+        let dir = self.cfg.log_dir.join("runlog");
+        if !dir.is_dir() {
+            return;
+        }
+        match crate::upload::find_segments(std::slice::from_ref(&dir)) {
+            Ok(paths) if paths.is_empty() => return,
+            Ok(_) => {}
+            Err(e) => {
+                eprintln!("robot run: cannot list the pending run logs: {e}");
+                return;
+            }
+        }
+        match self.cfg.read_token() {
+            Ok(token) => {
+                crate::cmd::drive::upload_run(&self.cfg.dock.url, &token, &dir);
+            }
+            Err(e) => eprintln!("robot run: pending run logs not uploaded: {e:#}"),
+        }
+    }
+
     fn missed(&self, w: &Window, why: &str) -> Result<DayOutcome> {
         self.report(
             ReportKind::MissedWindow,
@@ -154,10 +177,11 @@ impl DayLoop<'_> {
 
     /// One opening day: from now to the end of that day's tour (or its failure).
     pub fn run_day(&self) -> Result<DayOutcome> {
-        // Reports an earlier day could not deliver go first, so the dock sees them in order.
+        // Reports and run logs an earlier day could not deliver go first.
         if !Outbox::new(&self.cfg.log_dir).pending()?.is_empty() {
             self.deliver(None)?;
         }
+        self.upload_pending();
         let next = self
             .cfg
             .schedule
@@ -233,8 +257,14 @@ impl DayLoop<'_> {
             lidar: cfg.devices.lidar.clone(),
             motor: cfg.devices.motor.clone(),
             out: cfg.log_dir.join("days").join(date.to_string()),
-            // One folder for every run's log, so a later upload picks up what one missed.
-            log: cfg.log_dir.join("runlog"),
+            // A folder per tour under one root: a run whose upload failed stays beside the
+            // next (which the writer would refuse in the same folder) until `upload_pending`.
+            log: cfg
+                .log_dir
+                .join("runlog")
+                .join(crate::runlog::header::compact_stamp(&report::stamp(
+                    self.clock.now(),
+                ))),
             seed: cfg.seed,
             max_duration: cfg.max_duration_s,
             speed: cfg.speed_mps,

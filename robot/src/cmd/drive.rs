@@ -282,7 +282,7 @@ pub fn drive_tour(args: &TourSpec, stop: &AtomicBool) -> Result<TourOutcome> {
 /// Sends the finished run's segments to the dock and says how that went. A failure is reported,
 /// not returned: the tour itself went fine, and whatever was not uploaded stays for the next
 /// `robot upload`.
-fn upload_run(dock: &str, token: &str, log_dir: &Path) -> String {
+pub(crate) fn upload_run(dock: &str, token: &str, log_dir: &Path) -> String {
     let result = find_segments(&[log_dir.to_path_buf()])
         .map_err(anyhow::Error::from)
         .and_then(|paths| {
