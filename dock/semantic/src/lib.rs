@@ -18,6 +18,6 @@ pub use project::{
     project_detection, ImageDetection, ProjectError, ProjectedDetection, ProjectionConfig, ScanView,
 };
 pub use result::{build_semantic_map, DepartmentSection, MapObject, SemanticMap, SoftLabel};
-pub use segment::{segment_map, SegmentConfig};
+pub use segment::{segment_map, BoundaryRule, SegmentConfig};
 pub use side::ShelfSide;
 pub use virtual_map::{VirtualMap, VirtualMapConfig, VirtualObject};

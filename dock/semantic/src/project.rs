@@ -51,6 +51,13 @@ impl Default for ProjectionConfig {
     }
 }
 
+/// How far past a side's end a point may lie and still count as alongside it (the scatter of
+/// a placed product's centre).
+const CORNER_SLACK_M: f64 = 0.03;
+
+/// A face the camera ray meets at more than 60° from its normal is seen edge-on.
+const MIN_FACE_COS: f64 = 0.5;
+
 /// A detection placed on a shelf side.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProjectedDetection {
@@ -68,7 +75,7 @@ pub struct ProjectedDetection {
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProjectError {
-    #[error("pixel ({u}, {v}) is outside the {width}×{height} image")]
+    #[error("pixel ({u}, {v}) is too far outside the {width}×{height} image")]
     OutsideImage {
         u: f64,
         v: f64,
@@ -101,7 +108,13 @@ pub fn project_detection(
     cfg: &ProjectionConfig,
 ) -> Result<ProjectedDetection, ProjectError> {
     let k = &camera.intrinsics;
-    let inside = |x: f64, max: u32| x.is_finite() && (0.0..=f64::from(max)).contains(&x);
+    // A product the frame cuts has its centre outside it (recognition's heatmaps reach past
+    // the edges); the ray through such a pixel is as good as any. Farther than half the
+    // image out, the pixel is not from a product seen in this frame.
+    let inside = |x: f64, max: u32| {
+        let m = f64::from(max);
+        x.is_finite() && (-0.5 * m..=1.5 * m).contains(&x)
+    };
     if !inside(det.u, k.width) || !inside(det.v, k.height) {
         return Err(ProjectError::OutsideImage {
             u: det.u,
@@ -154,17 +167,7 @@ pub fn project_detection(
     let p = robot.transform_point(hit);
     let cam_map = robot.transform_point(o2);
 
-    let mut best: Option<(usize, f64)> = None;
-    for (i, s) in sides.iter().enumerate() {
-        // Only a face the camera is in front of can be the one it saw.
-        if s.locate(cam_map).1 <= 0.0 {
-            continue;
-        }
-        let d = s.distance(p);
-        if best.is_none_or(|(_, bd)| d < bd) {
-            best = Some((i, d));
-        }
-    }
+    let best = nearest_face(p, cam_map, laser_rotate(robot, d2.normalized()), sides);
     match best {
         Some((i, d)) if d <= cfg.max_side_distance_m => Ok(ProjectedDetection {
             point: [p.x, p.y, z],
@@ -180,6 +183,34 @@ pub fn project_detection(
             distance_m: f64::INFINITY,
         }),
     }
+}
+
+/// The side a point seen along `ray` (map frame, unit) from `camera` stands on, with its
+/// distance. Near a shelf's corner a point a little off one face is as near the other face
+/// round the corner. A face the ray meets edge-on shows no product the templates would match,
+/// so a face seen squarely wins over one seen edge-on; after that, a side the point lies
+/// alongside wins over one whose end it is past; then the nearest.
+fn nearest_face(
+    p: Point2,
+    camera: Point2,
+    ray: Point2,
+    sides: &[ShelfSide],
+) -> Option<(usize, f64)> {
+    let mut best: Option<((bool, bool, f64), usize)> = None;
+    for (i, s) in sides.iter().enumerate() {
+        // Only a face the camera is in front of can be the one it saw.
+        if s.locate(camera).1 <= 0.0 {
+            continue;
+        }
+        let edge_on = ray.dot(s.outward_normal()).abs() < MIN_FACE_COS;
+        let along = s.locate(p).0;
+        let past_end = along < -CORNER_SLACK_M || along > s.length_m() + CORNER_SLACK_M;
+        let key = (edge_on, past_end, s.distance(p));
+        if best.is_none_or(|(b, _)| key < b) {
+            best = Some((key, i));
+        }
+    }
+    best.map(|((_, _, d), i)| (i, d))
 }
 
 /// Probabilities that sum to one (eq. 6), most likely first; `None` if nothing usable is left.
@@ -334,6 +365,30 @@ mod tests {
     }
 
     #[test]
+    fn a_point_at_a_corner_goes_to_the_face_the_camera_sees_squarely() {
+        // A shelf's face along y = 0 (x from 0 to 10, facing +y) and its end cap along x = 10
+        // (facing +x). A product 1 cm from the corner, placed 1.5 cm into the shelf: nearer
+        // the end cap's end than the face, but the camera looks at the face.
+        let face = side();
+        let cap = ShelfSide {
+            shelf: 0,
+            side: 3,
+            start: Point2::new(10.0, -0.5),
+            end: Point2::new(10.0, 0.0),
+        };
+        let sides = [cap, face];
+        let p = Point2::new(9.99, -0.015);
+        let camera = Point2::new(10.2, 0.6);
+        let ray = (p - camera).normalized();
+        assert!(sides[0].distance(p) < sides[1].distance(p));
+        assert_eq!(nearest_face(p, camera, ray, &sides).map(|b| b.0), Some(1));
+        // Seen from beside the end cap, the same point is the end cap's.
+        let camera = Point2::new(10.6, -0.1);
+        let ray = (p - camera).normalized();
+        assert_eq!(nearest_face(p, camera, ray, &sides).map(|b| b.0), Some(0));
+    }
+
+    #[test]
     fn a_pixel_lands_on_the_face_point_it_was_rendered_from() {
         let camera = CameraCalibration {
             intrinsics: Intrinsics::from_hfov(1280, 1024, 1.2),
@@ -403,8 +458,15 @@ mod tests {
             project_detection(d, &camera, laser, v, robot, sides, &cfg)
         };
         assert!(run(&det, &[side()], &view).is_ok());
+        // A cut product's centre just below the frame still projects, lower than the edge.
+        let at = |v: f64| {
+            let d = ImageDetection { v, ..det.clone() };
+            run(&d, &[side()], &view).map(|p| p.height_m)
+        };
+        let (edge, below) = (at(480.0).unwrap(), at(600.0).unwrap());
+        assert!(below < edge - 0.05, "{below} vs {edge}");
         let off = ImageDetection {
-            u: 700.0,
+            u: 1000.0,
             ..det.clone()
         };
         assert!(matches!(

@@ -35,6 +35,8 @@ pub struct SegmentConfig {
     /// Multiplies the MDL code length (1 = plain MDL; 0 = maximum likelihood, as many
     /// departments as k_max allows).
     pub penalty_scale: f64,
+    /// Where a department boundary is put between the objects on either side of it.
+    pub boundary: BoundaryRule,
 }
 
 impl Default for SegmentConfig {
@@ -43,8 +45,23 @@ impl Default for SegmentConfig {
             k_max: 64,
             outlier_prob: 0.1,
             penalty_scale: 1.0,
+            boundary: BoundaryRule::NextStart,
         }
     }
+}
+
+/// Where a boundary falls between the last object of one department and the first of the next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BoundaryRule {
+    /// At the facing edge where the next department's products start. Shelves are stocked
+    /// left to right (`along_m` runs left to right for a shopper facing the side): each row of
+    /// a section starts at the section's start, and the room left over, less than one facing,
+    /// is at its end. On the model store a row's last facing ends 5.7 cm before its section
+    /// does on average and its first starts 0.4 cm after the section's start, so halfway
+    /// between the neighbours' edges puts boundaries about 3 cm early.
+    NextStart,
+    /// Halfway between the two neighbours' facing edges, for stores stocked otherwise.
+    Midway,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -248,16 +265,28 @@ pub fn segment_map(
             let (si, o) = objects[k];
             offset.get(&si).copied().unwrap_or(0.0) + o.along_m
         };
+        // An object's facing edges, in run coordinates, kept on its own side: a product does
+        // not stand round a corner, so a department starting on an end cap's next side does
+        // not spill back onto the end cap.
+        let edges = |k: usize| {
+            let (si, o) = objects[k];
+            let off = offset.get(&si).copied().unwrap_or(0.0);
+            let end = off + map.sides()[si].length_m();
+            let at = off + o.along_m;
+            (
+                (at - o.width_m / 2.0).clamp(off, end),
+                (at + o.width_m / 2.0).clamp(off, end),
+            )
+        };
         for (n, seg) in segs.iter().enumerate() {
             let from = if n == 0 {
                 0.0
             } else {
-                boundary(&objects, seg.start, &pos)
+                boundary(segs[n - 1], *seg, &pos, &edges, cfg.boundary)
             };
-            let to = if n + 1 == segs.len() {
-                acc
-            } else {
-                boundary(&objects, seg.end, &pos)
+            let to = match segs.get(n + 1) {
+                Some(next) => boundary(*seg, *next, &pos, &edges, cfg.boundary),
+                None => acc,
             };
             let dept = depts[seg.label];
             for &si in &run {
@@ -290,12 +319,31 @@ pub fn mdl_code_length(s: usize, t: usize, k: usize) -> f64 {
     ln_choose((s - 1) as f64, (k - 1) as f64) + k as f64 * libm::log(t as f64)
 }
 
-/// Where a department boundary falls before object `k`: midway between the facing edges of the
-/// two neighbours, kept between their centres if the models overlap.
-fn boundary(objects: &[(usize, &VirtualObject)], k: usize, pos: &dyn Fn(usize) -> f64) -> f64 {
-    let (a, b) = (pos(k - 1), pos(k));
-    let mid = 0.5 * ((a + objects[k - 1].1.width_m / 2.0) + (b - objects[k].1.width_m / 2.0));
-    mid.clamp(a.min(b), a.max(b))
+/// Where the boundary between two consecutive segments falls. Objects are ordered by centre
+/// with the shelf's rows mixed, so the facing edges (`edges(k)`: start, end) are taken over
+/// each segment's objects: the farthest reach of the first's and the earliest start of the
+/// second's. Evidence that
+/// contradicts itself (the two overlap) puts the boundary halfway, kept between the two
+/// neighbouring centres.
+fn boundary(
+    before: Segment,
+    after: Segment,
+    pos: &dyn Fn(usize) -> f64,
+    edges: &dyn Fn(usize) -> (f64, f64),
+    rule: BoundaryRule,
+) -> f64 {
+    let reach = (before.start..before.end)
+        .map(|k| edges(k).1)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let start = (after.start..after.end)
+        .map(|k| edges(k).0)
+        .fold(f64::INFINITY, f64::min);
+    let (a, b) = (pos(before.end - 1), pos(after.start));
+    let at = match rule {
+        BoundaryRule::NextStart if start >= reach => start,
+        _ => 0.5 * (reach + start),
+    };
+    at.clamp(a.min(b), a.max(b))
 }
 
 fn push_section(out: &mut Vec<DepartmentSection>, side: &ShelfSide, dept: &str, a: f64, b: f64) {
@@ -704,6 +752,82 @@ mod tests {
         // The two department-3 objects on side 1 belong to the department begun on side 0.
         assert_eq!(seg.assignments[1][0].department, names[3]);
         assert_eq!(seg.assignments[1][2].department, names[1]);
+    }
+
+    /// One confident sighting of `upc` centred at `along_m` on `side`.
+    fn put(map: &mut VirtualMap, cat: &Catalog, side: usize, along_m: f64, upc: &str) {
+        let det = ProjectedDetection {
+            point: [0.0; 3],
+            side,
+            along_m,
+            height_m: 0.5,
+            labels: vec![label(upc, 0.9), label("shared", 0.1)],
+            score: 1.0,
+            evidence: None,
+        };
+        map.add(&det, cat).unwrap();
+    }
+
+    #[test]
+    fn a_boundary_falls_where_the_next_department_starts() {
+        // Stocked left to right: d0's row ends at 0.7 m, 0.12 m short of its section's end;
+        // d3's starts right at 0.82 m. (Objects are 0.1 m wide.)
+        let (cat, names) = store();
+        let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.5)], VirtualMapConfig::default());
+        for k in 0..7 {
+            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
+        }
+        for k in 0..6 {
+            put(&mut map, &cat, 0, 0.87 + 0.1 * k as f64, "pd3b");
+        }
+        let end_of_first = |rule| {
+            let cfg = SegmentConfig {
+                boundary: rule,
+                ..SegmentConfig::default()
+            };
+            let seg = segment_map(&map, &cat, &cfg).unwrap();
+            let got: Vec<&str> = seg.sections.iter().map(|s| s.department.as_str()).collect();
+            assert_eq!(got, [names[0].as_str(), names[3].as_str()]);
+            seg.sections[0].end_m
+        };
+        assert!((end_of_first(BoundaryRule::NextStart) - 0.82).abs() < 1e-9);
+        assert!((end_of_first(BoundaryRule::Midway) - 0.76).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_department_starting_round_a_corner_does_not_spill_back() {
+        // d3's first product stands 0.02 m after the corner, its 0.1 m face reaching back
+        // across it; side 0 is d0's to its end.
+        let (cat, names) = store();
+        let sides = vec![
+            straight(0, 0, 0.0, 1.0),
+            ShelfSide {
+                shelf: 0,
+                side: 1,
+                start: Point2::new(1.0, 0.0),
+                end: Point2::new(1.0, 0.5),
+            },
+        ];
+        let mut map = VirtualMap::new(sides, VirtualMapConfig::default());
+        for k in 0..9 {
+            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
+        }
+        for k in 0..5 {
+            put(&mut map, &cat, 1, 0.02 + 0.1 * k as f64, "pd3a");
+        }
+        let seg = segment_map(&map, &cat, &SegmentConfig::default()).unwrap();
+        let got: Vec<(usize, &str, f64, f64)> = seg
+            .sections
+            .iter()
+            .map(|s| (s.side, s.department.as_str(), s.start_m, s.end_m))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (0, names[0].as_str(), 0.0, 1.0),
+                (1, names[3].as_str(), 0.0, 0.5)
+            ]
+        );
     }
 
     #[test]

@@ -9,7 +9,7 @@
 use std::path::Path;
 use std::time::Instant;
 use vision::library::{BuildParams, Library};
-use vision::recognize::{describe, match_descriptors, votes, Matcher, Params};
+use vision::recognize::{describe, image_level, match_descriptors, votes, Matcher, Params};
 use vision::vote::candidates;
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -27,7 +27,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         max_per_product: env("GROCERY_MAX_PER", BuildParams::default().max_per_product),
         ..BuildParams::default()
     };
-    let mut params = Params::default();
+    let mut params = image_level(&Params::default());
     if let Ok(b) = std::env::var("GROCERY_BINS") {
         params.bin_sizes = b.split(',').filter_map(|v| v.parse().ok()).collect();
     }

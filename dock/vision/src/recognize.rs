@@ -207,17 +207,26 @@ pub fn recognize_frame(
     })?)
 }
 
+/// Parameters for a photo of one product: its peak wins however weak, so no threshold, and
+/// the product is in the photo, so no peak outside it.
+pub fn image_level(params: &Params) -> Params {
+    Params {
+        min_peak_ratio: 0.0,
+        vote: VoteParams {
+            margin: 0.0,
+            ..params.vote.clone()
+        },
+        ..params.clone()
+    }
+}
+
 /// Image-level classification: the product whose heatmap peaks highest, with that peak.
 pub fn classify_image(
     lib: &Library,
     img: &GrayImage,
     params: &Params,
 ) -> Result<Option<(u32, f32)>, RecognizeError> {
-    // One product per photo: its peak wins however weak, so no threshold.
-    let params = Params {
-        min_peak_ratio: 0.0,
-        ..params.clone()
-    };
+    let params = image_level(params);
     let c = recognize_frame(lib, img, &params)?;
     Ok(c.first()
         .and_then(|c| c.labels.first().map(|l| (l.0, c.score))))

@@ -32,6 +32,15 @@ pub struct VoteParams {
     pub peaks_per_class: usize,
     /// Suppression radius as a fraction of the product's apparent size (the smaller side).
     pub nms_fraction: f32,
+    /// A weaker peak of the same product closer than this fraction of its apparent width
+    /// across and of its height up and down is the same facing (two facings of one product
+    /// cannot overlap), so it is dropped rather than becoming a candidate of its own.
+    pub same_product_fraction: f32,
+    /// How far the heatmaps reach past the frame's edges, as a fraction of its width
+    /// (horizontally) and height (vertically). A product the frame cuts, like a tall box on
+    /// the bottom shelf, votes for a centre outside the frame; without the margin the
+    /// products the camera always sees cut are never found.
+    pub margin: f32,
 }
 
 impl Default for VoteParams {
@@ -43,6 +52,8 @@ impl Default for VoteParams {
             top_labels: 5,
             peaks_per_class: 16,
             nms_fraction: 0.5,
+            same_product_fraction: 0.75,
+            margin: 0.25,
         }
     }
 }
@@ -50,7 +61,8 @@ impl Default for VoteParams {
 /// A detected product: where, how big, and what it probably is.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Candidate {
-    /// Centre, frame pixels.
+    /// Centre, frame pixels; outside the frame (within the heatmap margin) when the frame
+    /// cuts the product.
     pub x: f32,
     pub y: f32,
     /// Apparent size, frame pixels (template size × mean vote scale).
@@ -70,6 +82,8 @@ pub enum VoteError {
     Sigma(f32),
     #[error("the frame is empty ({0} x {1} px)")]
     EmptyFrame(u32, u32),
+    #[error("heatmap margin {0} must be a finite fraction of the frame in 0..=1")]
+    Margin(f32),
 }
 
 /// A per-class grid of vote mass.
@@ -93,8 +107,7 @@ impl Heatmap {
         self.cells[y * self.width + x]
     }
 
-    /// Adds `w` at the cell holding (cx, cy) (cell units); off-grid impulses are dropped, as a
-    /// product centre outside the frame cannot be localised in it.
+    /// Adds `w` at the cell holding (cx, cy) (cell units); off-grid impulses are dropped.
     pub fn impulse(&mut self, cx: f32, cy: f32, w: f32) {
         let (x, y) = (cx.floor(), cy.floor());
         if x >= 0.0 && y >= 0.0 && (x as usize) < self.width && (y as usize) < self.height {
@@ -208,8 +221,14 @@ where
     if frame.0 == 0 || frame.1 == 0 {
         return Err(VoteError::EmptyFrame(frame.0, frame.1));
     }
-    let gw = (frame.0 as f32 / params.cell).ceil() as usize;
-    let gh = (frame.1 as f32 / params.cell).ceil() as usize;
+    if !(params.margin.is_finite() && (0.0..=1.0).contains(&params.margin)) {
+        return Err(VoteError::Margin(params.margin));
+    }
+    // Grid origin in frame pixels: the margin's worth of cells before the frame's corner.
+    let mx = (frame.0 as f32 * params.margin / params.cell).ceil() * params.cell;
+    let my = (frame.1 as f32 * params.margin / params.cell).ceil() * params.cell;
+    let gw = ((frame.0 as f32 + 2.0 * mx) / params.cell).ceil() as usize;
+    let gh = ((frame.1 as f32 + 2.0 * my) / params.cell).ceil() as usize;
     let mut sorted: Vec<Vote> = votes
         .iter()
         .copied()
@@ -218,39 +237,49 @@ where
     sorted.sort_by_key(|v| v.class);
     let groups: Vec<&[Vote]> = sorted.chunk_by(|a, b| a.class == b.class).collect();
     let sigma_cells = params.sigma / params.cell;
+    let same = params.same_product_fraction;
     let mut peaks: Vec<Peak> = groups
         .par_iter()
         .flat_map_iter(|group| {
             let mut map = Heatmap::new(gw, gh);
             for v in group.iter() {
-                map.impulse(v.x / params.cell, v.y / params.cell, v.weight);
+                map.impulse((v.x + mx) / params.cell, (v.y + my) / params.cell, v.weight);
             }
             map.blur(sigma_cells);
             let class = group[0].class;
+            let (tw, th) = template_size(class);
             let found = map.peaks(params.epsilon, params.peaks_per_class.max(1));
-            found
-                .into_iter()
-                .map(|(cx, cy, value)| {
-                    let x = (cx as f32 + 0.5) * params.cell;
-                    let y = (cy as f32 + 0.5) * params.cell;
-                    // The stamp's weight at each vote, as in the heatmap, averages its scale.
-                    let (mut sw, mut ss) = (0.0f32, 0.0f32);
-                    for v in group.iter() {
-                        let d2 = (v.x - x).powi(2) + (v.y - y).powi(2);
-                        let g = v.weight * (-d2 / (2.0 * params.sigma * params.sigma)).exp();
-                        sw += g;
-                        ss += g * v.scale;
-                    }
-                    let scale = if sw > 0.0 { ss / sw } else { 1.0 };
-                    Peak {
-                        class,
-                        x,
-                        y,
-                        value,
-                        scale,
-                    }
-                })
-                .collect::<Vec<_>>()
+            let mut kept: Vec<Peak> = Vec::with_capacity(found.len());
+            for p in found.into_iter().map(|(cx, cy, value)| {
+                let x = (cx as f32 + 0.5) * params.cell - mx;
+                let y = (cy as f32 + 0.5) * params.cell - my;
+                // The stamp's weight at each vote, as in the heatmap, averages its scale.
+                let (mut sw, mut ss) = (0.0f32, 0.0f32);
+                for v in group.iter() {
+                    let d2 = (v.x - x).powi(2) + (v.y - y).powi(2);
+                    let g = v.weight * (-d2 / (2.0 * params.sigma * params.sigma)).exp();
+                    sw += g;
+                    ss += g * v.scale;
+                }
+                let scale = if sw > 0.0 { ss / sw } else { 1.0 };
+                Peak {
+                    class,
+                    x,
+                    y,
+                    value,
+                    scale,
+                }
+            }) {
+                // Peaks come strongest first: a kept one is the facing a weaker one repeats.
+                let repeats = kept.iter().any(|k| {
+                    (k.x - p.x).abs() < same * tw * k.scale
+                        && (k.y - p.y).abs() < same * th * k.scale
+                });
+                if !repeats {
+                    kept.push(p);
+                }
+            }
+            kept
         })
         .collect();
     peaks.sort_by(|a, b| b.value.total_cmp(&a.value).then(a.class.cmp(&b.class)));
@@ -391,6 +420,66 @@ mod tests {
     }
 
     #[test]
+    fn a_weaker_peak_on_the_same_facing_is_dropped_and_the_next_facing_kept() {
+        // Class 0 (80 × 120 px at scale 1): a strong cluster at x = 100, a weak one 40 px
+        // away (the same facing), and one 80 px away (the next facing along the shelf).
+        let cluster = |x: f32, n: usize| {
+            (0..n).map(move |i| Vote {
+                class: 0,
+                x: x + (i % 3) as f32 - 1.0,
+                y: 150.0 + (i % 2) as f32,
+                weight: 1.0,
+                scale: 1.0,
+            })
+        };
+        let votes: Vec<Vote> = cluster(100.0, 40)
+            .chain(cluster(140.0, 12))
+            .chain(cluster(180.0, 30))
+            .collect();
+        let params = VoteParams {
+            nms_fraction: 0.1,
+            ..VoteParams::default()
+        };
+        let c = candidates(&votes, (400, 300), &params, |_| (80.0, 120.0)).unwrap();
+        let mut xs: Vec<f32> = c.iter().map(|c| c.x).collect();
+        xs.sort_by(f32::total_cmp);
+        assert_eq!(xs.len(), 2, "{c:?}");
+        assert!(
+            (xs[0] - 100.0).abs() <= 5.0 && (xs[1] - 180.0).abs() <= 5.0,
+            "{xs:?}"
+        );
+    }
+
+    #[test]
+    fn a_product_the_frame_cuts_peaks_outside_it() {
+        // Votes of a box whose lower half is below a 400 × 300 frame agree on (200, 330).
+        let votes: Vec<Vote> = (0..60)
+            .map(|i| Vote {
+                class: 0,
+                x: 200.0 + (i % 7) as f32 - 3.0,
+                y: 330.0 + (i % 5) as f32 - 2.0,
+                weight: 1.0,
+                scale: 1.0,
+            })
+            .collect();
+        let c = candidates(&votes, (400, 300), &VoteParams::default(), |_| {
+            (80.0, 120.0)
+        })
+        .unwrap();
+        assert_eq!(c.len(), 1, "{c:?}");
+        assert!(
+            (c[0].x - 200.0).abs() <= 5.0 && (c[0].y - 330.0).abs() <= 5.0,
+            "{c:?}"
+        );
+        let inside_only = VoteParams {
+            margin: 0.0,
+            ..VoteParams::default()
+        };
+        let c = candidates(&votes, (400, 300), &inside_only, |_| (80.0, 120.0)).unwrap();
+        assert!(c.is_empty(), "{c:?}");
+    }
+
+    #[test]
     fn bad_parameters_are_errors() {
         let p = VoteParams {
             sigma: 0.0,
@@ -408,6 +497,14 @@ mod tests {
             candidates(&[], (10, 10), &p, |_| (1.0, 1.0)),
             Err(VoteError::Cell(_))
         ));
+        let p = VoteParams {
+            margin: -0.1,
+            ..VoteParams::default()
+        };
+        assert_eq!(
+            candidates(&[], (10, 10), &p, |_| (1.0, 1.0)),
+            Err(VoteError::Margin(-0.1))
+        );
         let p = VoteParams::default();
         assert_eq!(
             candidates(&[], (0, 10), &p, |_| (1.0, 1.0)),
