@@ -15,6 +15,10 @@
 //! genuine short department (the paper's model store averages 0.39 m, five or six products)
 //! still pays for itself.
 //!
+//! Boundaries go where the next department's first facing starts ([`BoundaryRule`]), at the
+//! corner when that is within a placement's scatter of one, and a section too short to hold
+//! one facing of its department's narrowest product is given to its neighbour.
+//!
 //! End caps: consecutive sides of one shelf that share a corner (counter-clockwise order, the
 //! order of `along_m`) are segmented as one concatenated run, so a department that turns the
 //! corner is one department, reported as one section on each side. Where all four sides of a
@@ -229,6 +233,15 @@ pub fn segment_map(
             }
         })
         .collect();
+    // The narrowest front face each department stocks.
+    let mut narrowest = vec![f64::INFINITY; t];
+    for p in &catalog.products {
+        for (d, id) in depts.iter().enumerate() {
+            if p.departments.iter().any(|x| x == id) && p.width_m.is_finite() {
+                narrowest[d] = narrowest[d].min(p.width_m);
+            }
+        }
+    }
     let mut sections = Vec::new();
     let mut assignments: Vec<Vec<Assignment>> =
         (0..map.sides().len()).map(|_| Vec::new()).collect();
@@ -252,13 +265,17 @@ pub fn segment_map(
             }));
         }
         let penalty = |k: usize| cfg.penalty_scale * mdl_code_length(s, t, k);
-        let segs = optimal_segments(&ll, t, cfg.k_max, &penalty);
+        let mut segs = optimal_segments(&ll, t, cfg.k_max, &penalty);
 
         // Run coordinates: each side starts where the previous one ended.
         let mut offset = BTreeMap::new();
+        let mut corners = Vec::new();
         let mut acc = 0.0;
         for &si in &run {
             offset.insert(si, acc);
+            if acc > 0.0 {
+                corners.push(acc);
+            }
             acc += map.sides()[si].length_m();
         }
         let pos = |k: usize| {
@@ -278,16 +295,64 @@ pub fn segment_map(
                 (at + o.width_m / 2.0).clamp(off, end),
             )
         };
-        for (n, seg) in segs.iter().enumerate() {
-            let from = if n == 0 {
-                0.0
-            } else {
-                boundary(segs[n - 1], *seg, &pos, &edges, cfg.boundary)
+        let extent = |segs: &[Segment], n: usize| {
+            let from = match n.checked_sub(1) {
+                Some(p) => boundary(segs[p], segs[n], &pos, &edges, &corners, cfg.boundary),
+                None => 0.0,
             };
             let to = match segs.get(n + 1) {
-                Some(next) => boundary(*seg, *next, &pos, &edges, cfg.boundary),
+                Some(&next) => boundary(segs[n], next, &pos, &edges, &corners, cfg.boundary),
                 None => acc,
             };
+            (from, to)
+        };
+        // A department section holds at least one facing of its narrowest product; a shorter
+        // one is a stray detection's, and its objects go to the neighbour on the same side (a
+        // sliver next to a corner is not the department round it), else to the neighbour that
+        // explains them better.
+        while segs.len() > 1 {
+            let short = (0..segs.len()).find(|&n| {
+                let (from, to) = extent(&segs, n);
+                to - from < narrowest[segs[n].label]
+            });
+            let Some(n) = short else { break };
+            let fit = |label: usize| -> f64 {
+                (segs[n].start..segs[n].end)
+                    .map(|k| ll[k * t + label])
+                    .sum()
+            };
+            let side = objects[segs[n].start].0;
+            let into_previous = match (n.checked_sub(1), segs.get(n + 1)) {
+                (Some(p), Some(next)) => {
+                    let before = objects[segs[p].end - 1].0 == side;
+                    let after = objects[next.start].0 == side;
+                    if before != after {
+                        before
+                    } else {
+                        fit(segs[p].label) >= fit(next.label)
+                    }
+                }
+                (Some(_), None) => true,
+                _ => false,
+            };
+            let gone = segs.remove(n);
+            if into_previous {
+                segs[n - 1].end = gone.end;
+            } else {
+                segs[n].start = gone.start;
+            }
+            // Neighbours of one department that now touch are one segment.
+            let mut merged: Vec<Segment> = Vec::with_capacity(segs.len());
+            for seg in segs.drain(..) {
+                match merged.last_mut() {
+                    Some(last) if last.label == seg.label => last.end = seg.end,
+                    _ => merged.push(seg),
+                }
+            }
+            segs = merged;
+        }
+        for (n, seg) in segs.iter().enumerate() {
+            let (from, to) = extent(&segs, n);
             let dept = depts[seg.label];
             for &si in &run {
                 let side = &map.sides()[si];
@@ -330,6 +395,7 @@ fn boundary(
     after: Segment,
     pos: &dyn Fn(usize) -> f64,
     edges: &dyn Fn(usize) -> (f64, f64),
+    corners: &[f64],
     rule: BoundaryRule,
 ) -> f64 {
     let reach = (before.start..before.end)
@@ -343,8 +409,20 @@ fn boundary(
         BoundaryRule::NextStart if start >= reach => start,
         _ => 0.5 * (reach + start),
     };
-    at.clamp(a.min(b), a.max(b))
+    let at = at.clamp(a.min(b), a.max(b));
+    // A department that starts within a placement's scatter of a corner between the two
+    // neighbours starts at the corner.
+    corners
+        .iter()
+        .copied()
+        .find(|&c| (c - at).abs() <= CORNER_SNAP_M && a.min(b) <= c && c <= a.max(b))
+        .unwrap_or(at)
 }
+
+/// How near a corner a boundary is taken to be at it: two facing gaps and the scatter of a
+/// placed product (a row's first facing starts 4–12 mm into its section; products are placed
+/// within about 2 cm).
+const CORNER_SNAP_M: f64 = 0.05;
 
 fn push_section(out: &mut Vec<DepartmentSection>, side: &ShelfSide, dept: &str, a: f64, b: f64) {
     if let Some(last) = out.last_mut() {
@@ -792,6 +870,30 @@ mod tests {
         };
         assert!((end_of_first(BoundaryRule::NextStart) - 0.82).abs() < 1e-9);
         assert!((end_of_first(BoundaryRule::Midway) - 0.76).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_section_too_short_for_one_facing_goes_to_its_neighbours() {
+        // Without the MDL penalty a stray confident d5 object squeezed between two d0 ones is
+        // a department of its own, 5 cm long where d5's narrowest product is 10 cm wide.
+        let (cat, names) = store();
+        let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.0)], VirtualMapConfig::default());
+        for k in 0..10 {
+            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
+        }
+        put(&mut map, &cat, 0, 0.47, "pd5a");
+        let cfg = SegmentConfig {
+            penalty_scale: 0.0,
+            ..SegmentConfig::default()
+        };
+        let seg = segment_map(&map, &cat, &cfg).unwrap();
+        let got: Vec<(&str, f64, f64)> = seg
+            .sections
+            .iter()
+            .map(|s| (s.department.as_str(), s.start_m, s.end_m))
+            .collect();
+        assert_eq!(got, [(names[0].as_str(), 0.0, 1.0)]);
+        assert!(seg.assignments[0].iter().all(|a| a.department == names[0]));
     }
 
     #[test]
