@@ -150,6 +150,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         recovery_alpha_slow: 0.0,
         recovery_alpha_fast: 0.0,
         beam_combination: BeamCombination::SumOfCubes,
+        odom_scale_gain: 0.0,
         ..ours.clone()
     };
     // Nav2's documented defaults (docs.nav2.org, configuring AMCL; nav2_bringup params).
@@ -170,6 +171,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         recovery_alpha_slow: 0.0,
         recovery_alpha_fast: 0.0,
         beam_combination: BeamCombination::SumOfCubes,
+        odom_scale_gain: 0.0,
         ..ours.clone()
     };
     vec![

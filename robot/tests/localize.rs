@@ -113,6 +113,59 @@ fn tracks_a_store_tour_with_drifting_odometry() {
     assert!(e.max_m < 0.12, "{e:?}");
 }
 
+/// Mean along-track error of the estimates (positive: ahead of the truth), over moving pairs.
+fn along_track_bias(pairs: &[(Pose2, Pose2)]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for w in pairs.windows(2) {
+        let ((est, truth), (_, next)) = (w[0], w[1]);
+        let step = next.position() - truth.position();
+        let len = step.norm();
+        if len < 1e-3 {
+            continue;
+        }
+        let d = est.position() - truth.position();
+        sum += d.dot(step) / len;
+        n += 1;
+    }
+    sum / n.max(1) as f64
+}
+
+#[test]
+fn the_odometry_scale_is_learnt_from_the_corrections() {
+    let (grid, waypoints) = store28();
+    let path = connect(&grid, &waypoints[..14]);
+    // Odometry reads distances 2 % long.
+    let drive = DriveParams {
+        odom_scale_err: 0.02,
+        ..DriveParams::default()
+    };
+    let frames: Vec<Frame> = Drive::new(&grid, &path, drive, 7).collect();
+    let t0 = frames[0].truth;
+    let tracked = |params: AmclParams| {
+        let mut amcl = Amcl::new(&grid, params, 1).expect("filter");
+        amcl.init_pose(t0, near_cov(0.05, 0.02));
+        let pairs = run(&mut amcl, &frames);
+        (
+            amcl.odom_scale(),
+            along_track_bias(&pairs[pairs.len() / 2..]),
+        )
+    };
+    let (fixed_scale, fixed_bias) = tracked(AmclParams {
+        odom_scale_gain: 0.0,
+        ..AmclParams::default()
+    });
+    let (scale, bias) = tracked(AmclParams::default());
+    println!("scale {scale:.4}, along-track bias {bias:.4} m (uncalibrated {fixed_bias:.4} m)");
+    assert_eq!(fixed_scale, 1.0);
+    // Measured: 0.991 after the 25 m, the bias 1.85 → 1.31 cm; the corrections AMCL makes
+    // between updates are small, so the scale learns about half of the 2 % within the drive.
+    assert!(scale < 0.995 && scale > 0.97, "{scale}");
+    assert!(
+        bias.abs() < 0.8 * fixed_bias.abs(),
+        "{bias} vs {fixed_bias}"
+    );
+}
+
 #[test]
 fn global_localization_converges_in_a_distinctive_room() {
     let grid = distinctive_room();

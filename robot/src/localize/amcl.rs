@@ -64,6 +64,9 @@ pub struct Amcl {
     w_fast: f64,
     quality: f64,
     estimate: PoseEstimate,
+    /// Scale applied to odometry translation ([`AmclParams::odom_scale_gain`]); kept across
+    /// re-initialisations, as it belongs to the wheels and the floor.
+    odom_scale: f64,
 }
 
 impl Amcl {
@@ -118,6 +121,7 @@ impl Amcl {
                 cov: [[0.0; 3]; 3],
                 particles: 0,
             },
+            odom_scale: 1.0,
             params,
         };
         amcl.init_global();
@@ -160,8 +164,9 @@ impl Amcl {
     /// the filter actually updated (gating passed). The first scan after an initialisation
     /// always updates (with no motion).
     pub fn update(&mut self, odom: Pose2, scan: &LaserScan) -> bool {
-        match self.last_odom {
-            None => {}
+        // The estimate odometry alone would give, and the odometry step, for calibration.
+        let (predicted, step) = match self.last_odom {
+            None => (None, Pose2::default()),
             Some(last) => {
                 let step = last.inverse().compose(odom);
                 let moved = step.x.hypot(step.y) >= self.params.update_min_d
@@ -169,9 +174,12 @@ impl Amcl {
                 if !moved {
                     return false;
                 }
-                self.apply_motion(&OdometryMotion::between(last, odom));
+                let mut m = OdometryMotion::between(last, odom);
+                m.trans *= self.odom_scale;
+                self.apply_motion(&m);
+                (Some(self.estimate.pose.compose(self.scaled(step))), step)
             }
-        }
+        };
         self.last_odom = Some(odom);
         let beams = self.prepare_beams(scan);
         if beams > 0 {
@@ -180,6 +188,9 @@ impl Amcl {
             self.cache_headings();
         }
         self.estimate = self.weighted_estimate();
+        if let (Some(predicted), true) = (predicted, beams > 0) {
+            self.calibrate(predicted, step);
+        }
         if beams > 0 {
             self.updates_since_resample += 1;
             if self.updates_since_resample >= self.params.resample_interval {
@@ -198,9 +209,46 @@ impl Amcl {
     /// The last estimate carried forward by the odometry from the last update to `odom`.
     pub fn predict(&self, odom: Pose2) -> Pose2 {
         match self.last_odom {
-            Some(last) => self.estimate.pose.compose(last.inverse().compose(odom)),
+            Some(last) => self
+                .estimate
+                .pose
+                .compose(self.scaled(last.inverse().compose(odom))),
             None => self.estimate.pose,
         }
+    }
+
+    /// The scale the filter applies to odometry translation.
+    pub fn odom_scale(&self) -> f64 {
+        self.odom_scale
+    }
+
+    /// An odometry step with its translation scaled.
+    fn scaled(&self, step: Pose2) -> Pose2 {
+        Pose2::new(
+            step.x * self.odom_scale,
+            step.y * self.odom_scale,
+            step.theta,
+        )
+    }
+
+    /// Moves the odometry scale by the along-track part of the correction the sensor update
+    /// made to the odometry-only prediction, per metre of the step. Only a converged filter on
+    /// a nearly straight step says something about the scale: a fresh or lost filter's jumps,
+    /// and a turn's, do not.
+    fn calibrate(&mut self, predicted: Pose2, step: Pose2) {
+        let gain = self.params.odom_scale_gain;
+        let trans = step.x.hypot(step.y);
+        let cov = &self.estimate.cov;
+        let converged = cov[0][0] + cov[1][1] < CALIBRATE_MAX_VAR_M2;
+        if gain <= 0.0 || !converged || trans < 1e-3 || step.theta.abs() > CALIBRATE_MAX_TURN {
+            return;
+        }
+        let along = predicted.inverse().compose(self.estimate.pose).x;
+        if along.abs() > CALIBRATE_MAX_JUMP_M {
+            return;
+        }
+        let limit = self.params.odom_scale_limit;
+        self.odom_scale = (self.odom_scale + gain * along / trans).clamp(1.0 - limit, 1.0 + limit);
     }
 
     /// The particles with their normalised weights.
@@ -522,6 +570,13 @@ fn cholesky(c: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     d
 }
 
+/// Calibration listens to updates whose position variance (x + y) is below this, ...
+const CALIBRATE_MAX_VAR_M2: f64 = 0.05 * 0.05;
+/// ... over a step that turned less than this (rad), ...
+const CALIBRATE_MAX_TURN: f64 = 0.05;
+/// ... and whose along-track correction is less than this (m): a bigger one is a jump.
+const CALIBRATE_MAX_JUMP_M: f64 = 0.05;
+
 fn check(p: &AmclParams) -> Result<(), AmclError> {
     let bad = |name: &'static str, msg: &str| {
         Err(AmclError::BadParameter {
@@ -580,6 +635,12 @@ fn check(p: &AmclParams) -> Result<(), AmclError> {
         if !(non_negative(v) && v <= 1.0) {
             return bad(name, "must be in [0, 1]");
         }
+    }
+    if !(non_negative(p.odom_scale_gain) && p.odom_scale_gain <= 1.0) {
+        return bad("odom_scale_gain", "must be in [0, 1]");
+    }
+    if !(non_negative(p.odom_scale_limit) && p.odom_scale_limit < 0.5) {
+        return bad("odom_scale_limit", "must be in [0, 0.5)");
     }
     let lp = p.laser_pose;
     if !(lp.x.is_finite() && lp.y.is_finite() && lp.theta.is_finite()) {

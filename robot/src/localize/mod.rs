@@ -77,6 +77,15 @@ pub struct AmclParams {
     /// weights so uneven that resampling collapses the set onto a few particles even where
     /// the scan cannot tell poses apart.
     pub beam_exponent: f64,
+    /// Online odometry scale calibration: wheels slip and their radii are not the nominal
+    /// ones, so odometry measures distance a little long or short and the estimate runs ahead
+    /// of (or behind) the robot between corrections, most where the map constrains the
+    /// position along the track weakly (a long wall). Each converged update moves the scale
+    /// applied to odometry translation by this fraction of the along-track correction per
+    /// metre driven (0 turns calibration off) ...
+    pub odom_scale_gain: f64,
+    /// ... within 1 ± this.
+    pub odom_scale_limit: f64,
 }
 
 impl Default for AmclParams {
@@ -101,6 +110,8 @@ impl Default for AmclParams {
             laser_pose: Pose2::new(0.20, 0.0, 0.0),
             beam_combination: BeamCombination::LogProduct,
             beam_exponent: 0.1,
+            odom_scale_gain: 0.005,
+            odom_scale_limit: 0.05,
         }
     }
 }
