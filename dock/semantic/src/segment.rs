@@ -669,6 +669,19 @@ mod tests {
         }
     }
 
+    /// Shelf 0's side 0 (1 m) and, round its corner, side 1 (0.5 m).
+    fn corner() -> Vec<ShelfSide> {
+        vec![
+            straight(0, 0, 0.0, 1.0),
+            ShelfSide {
+                shelf: 0,
+                side: 1,
+                start: Point2::new(1.0, 0.0),
+                end: Point2::new(1.0, 0.5),
+            },
+        ]
+    }
+
     #[test]
     fn noisy_labels_recover_department_boundaries_within_an_object() {
         let (cat, names) = store();
@@ -791,16 +804,8 @@ mod tests {
         let (cat, names) = store();
         let mut rng = rand::rngs::SmallRng::seed_from_u64(5);
         // Side 0 of shelf 0 ends where side 1 starts; shelf 1's side lies elsewhere.
-        let sides = vec![
-            straight(0, 0, 0.0, 1.0),
-            ShelfSide {
-                shelf: 0,
-                side: 1,
-                start: Point2::new(1.0, 0.0),
-                end: Point2::new(1.0, 0.5),
-            },
-            straight(1, 0, 1.0, 0.4),
-        ];
+        let mut sides = corner();
+        sides.push(straight(1, 0, 1.0, 0.4));
         let mut map = VirtualMap::new(sides, VirtualMapConfig::default());
         stock_side(&mut map, &cat, 0, &[(0, 7), (3, 3)], 0.0, &mut rng);
         stock_side(&mut map, &cat, 1, &[(3, 2), (1, 3)], 0.0, &mut rng);
@@ -846,18 +851,21 @@ mod tests {
         map.add(&det, cat).unwrap();
     }
 
+    /// `n` objects of `upc` 0.1 m apart from `first` on `side`.
+    fn put_row(map: &mut VirtualMap, cat: &Catalog, side: usize, first: f64, n: usize, upc: &str) {
+        for k in 0..n {
+            put(map, cat, side, first + 0.1 * k as f64, upc);
+        }
+    }
+
     #[test]
     fn a_boundary_falls_where_the_next_department_starts() {
         // Stocked left to right: d0's row ends at 0.7 m, 0.12 m short of its section's end;
         // d3's starts right at 0.82 m. (Objects are 0.1 m wide.)
         let (cat, names) = store();
         let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.5)], VirtualMapConfig::default());
-        for k in 0..7 {
-            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
-        }
-        for k in 0..6 {
-            put(&mut map, &cat, 0, 0.87 + 0.1 * k as f64, "pd3b");
-        }
+        put_row(&mut map, &cat, 0, 0.05, 7, "pd0a");
+        put_row(&mut map, &cat, 0, 0.87, 6, "pd3b");
         let end_of_first = |rule| {
             let cfg = SegmentConfig {
                 boundary: rule,
@@ -878,9 +886,7 @@ mod tests {
         // a department of its own, 5 cm long where d5's narrowest product is 10 cm wide.
         let (cat, names) = store();
         let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.0)], VirtualMapConfig::default());
-        for k in 0..10 {
-            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
-        }
+        put_row(&mut map, &cat, 0, 0.05, 10, "pd0a");
         put(&mut map, &cat, 0, 0.47, "pd5a");
         let cfg = SegmentConfig {
             penalty_scale: 0.0,
@@ -901,22 +907,9 @@ mod tests {
         // d3's first product stands 0.02 m after the corner, its 0.1 m face reaching back
         // across it; side 0 is d0's to its end.
         let (cat, names) = store();
-        let sides = vec![
-            straight(0, 0, 0.0, 1.0),
-            ShelfSide {
-                shelf: 0,
-                side: 1,
-                start: Point2::new(1.0, 0.0),
-                end: Point2::new(1.0, 0.5),
-            },
-        ];
-        let mut map = VirtualMap::new(sides, VirtualMapConfig::default());
-        for k in 0..9 {
-            put(&mut map, &cat, 0, 0.05 + 0.1 * k as f64, "pd0a");
-        }
-        for k in 0..5 {
-            put(&mut map, &cat, 1, 0.02 + 0.1 * k as f64, "pd3a");
-        }
+        let mut map = VirtualMap::new(corner(), VirtualMapConfig::default());
+        put_row(&mut map, &cat, 0, 0.05, 9, "pd0a");
+        put_row(&mut map, &cat, 1, 0.02, 5, "pd3a");
         let seg = segment_map(&map, &cat, &SegmentConfig::default()).unwrap();
         let got: Vec<(usize, &str, f64, f64)> = seg
             .sections
