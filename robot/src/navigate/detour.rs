@@ -46,6 +46,9 @@ impl Default for DetourParams {
     }
 }
 
+/// How far along the tour from the robot a blocked stretch counts as the blockage ahead.
+const BLOCKAGE_AHEAD_M: f64 = 2.0;
+
 /// A planned detour: the path (map frame, from the robot to the goal) and the goal's index
 /// among the waypoints the planner was given.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -145,13 +148,19 @@ impl Detour {
         self.rasterize(map, pose, obstacles);
         let start = self.cell_of(pose.position())?;
         let ahead = &waypoints[..waypoints.len().min(self.params.max_lookahead_waypoints)];
+        // Only a blockage the robot is about to drive into is what stopped it. A tour that
+        // loops back past the robot brings stretches far along it into the window, and taking
+        // a blockage there for this one gave up everything before it (a whole shelf side).
+        let mut along = 0.0;
         let blocked_at = (0..ahead.len()).find(|&k| {
             let from = if k == 0 {
                 pose.position()
             } else {
                 ahead[k - 1]
             };
-            self.segment_blocked(from, ahead[k])
+            let near = along <= BLOCKAGE_AHEAD_M;
+            along += from.dist(ahead[k]);
+            near && self.segment_blocked(from, ahead[k])
         });
         let goal_clear = self.cells3(self.params.goal_clearance_m);
         let mut tried = 0;
@@ -482,6 +491,29 @@ mod tests {
         // Without the box the planner still answers, and its path is about straight.
         let plan = d.plan(&g, pose, &[], &goals).unwrap();
         assert!(plan.length_m < goals[plan.goal].dist(pose.position()) + 0.1);
+    }
+
+    #[test]
+    fn a_blockage_where_the_tour_comes_back_does_not_give_up_the_way_there() {
+        // The tour runs east along y = 2.0 to x = 5.0, then back west along y = 1.0. A box
+        // sits on the way back, 1 m from the robot; the way out is clear.
+        let g = room();
+        let mut d = Detour::new(DetourParams::default());
+        let pose = Pose2::new(1.5, 2.0, 0.0);
+        let mut tour: Vec<Point2> = (0..15)
+            .map(|k| Point2::new(1.75 + 0.25 * k as f64, 2.0))
+            .collect();
+        tour.extend((0..16).map(|k| Point2::new(5.0 - 0.25 * k as f64, 1.0)));
+        let scan: Vec<Point2> = (0..9)
+            .map(|k| Point2::new(0.6 + 0.05 * k as f64, -1.0))
+            .collect();
+        let plan = d.plan(&g, pose, &scan, &tour).unwrap();
+        assert!(
+            tour[plan.goal].y > 1.5,
+            "goal {} at {:?} gives up the way out",
+            plan.goal,
+            tour[plan.goal]
+        );
     }
 
     #[test]
