@@ -179,6 +179,13 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         ("Nav2-like", nav2),
         ("ours", ours.clone()),
         (
+            "ours, no odometry scale",
+            AmclParams {
+                odom_scale_gain: 0.0,
+                ..ours.clone()
+            },
+        ),
+        (
             "ours, beam_exponent 1",
             AmclParams {
                 beam_exponent: 1.0,
