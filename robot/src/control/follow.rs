@@ -209,6 +209,32 @@ impl Follower {
         (capture(w0) || capture(w1)) && !(capture(w0) && capture(w1) && w0.segment == w1.segment)
     }
 
+    /// Whether capture waypoint `k` is a vertex of its shelf side's path that the resampler kept
+    /// (see `plan::waypoints::resample`): the legs either side run along their waypoints' own
+    /// headings, which samples on a curve do not, and turn by [`SHARP_TURN_RAD`] or more.
+    fn is_vertex(&self, k: usize) -> bool {
+        let (Some(prev), Some(w), Some(_)) = (
+            k.checked_sub(1).and_then(|j| self.waypoints.get(j)),
+            self.waypoints.get(k),
+            self.waypoints.get(k + 1),
+        ) else {
+            return false;
+        };
+        if prev.kind != WaypointKind::Capture || prev.segment != w.segment {
+            return false;
+        }
+        let (before, after) = (
+            self.point(k) - self.point(k - 1),
+            self.point(k + 1) - self.point(k),
+        );
+        if before.norm() < 1e-9 || after.norm() < 1e-9 {
+            return false;
+        }
+        let (h0, h1) = (before.y.atan2(before.x), after.y.atan2(after.x));
+        let along = |h: f64, theta: f64| wrap_angle(h - theta).abs() < VERTEX_TOLERANCE_RAD;
+        along(h0, prev.theta) && along(h1, w.theta) && wrap_angle(h1 - h0).abs() >= SHARP_TURN_RAD
+    }
+
     /// Whether `here` has started along the leg after waypoint `i`, on a connection: cutting a
     /// corner between connections costs no photographs. Where a segment starts or ends the
     /// waypoint has to be reached or passed.
@@ -247,8 +273,13 @@ impl Follower {
         if w0.kind != WaypointKind::Capture
             || w1.kind != WaypointKind::Capture
             || w0.segment != w1.segment
-            || wrap_angle(w1.theta - w0.theta).abs() < SHARP_TURN_RAD
         {
+            return None;
+        }
+        if self.is_vertex(k) {
+            return Some(self.point(k));
+        }
+        if wrap_angle(w1.theta - w0.theta).abs() < SHARP_TURN_RAD {
             return None;
         }
         let (p0, p1) = (self.point(k), self.point(k + 1));
@@ -337,6 +368,9 @@ pub struct Steer {
 
 /// A shelf segment turning by more than this is driven into and turned at, not cut.
 pub const SHARP_TURN_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
+/// How closely a leg must run along its waypoint's heading for the waypoint to be a vertex the
+/// resampler kept (both come from the same two points, up to rounding).
+const VERTEX_TOLERANCE_RAD: f64 = 1e-6;
 /// A corner closer than this counts as reached: the carrot moves on along the next side.
 const CORNER_NEAR_M: f64 = 0.05;
 

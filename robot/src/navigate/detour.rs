@@ -165,7 +165,11 @@ impl Detour {
         let goal_clear = self.cells3(self.params.goal_clearance_m);
         let mut tried = 0;
         for (k, &w) in ahead.iter().enumerate().skip(blocked_at.unwrap_or(0)) {
-            if w.dist(pose.position()) < self.params.min_goal_distance_m {
+            // A near goal is no detour, unless it lies past the blockage in a straight, clear
+            // line: a tour bending back round a post (aws_bookstore's shelf 14) leaves the robot
+            // beside the waypoints after the post, and a 1 m goal gave those up too.
+            let past_in_line = blocked_at.is_some() && !self.segment_blocked(pose.position(), w);
+            if w.dist(pose.position()) < self.params.min_goal_distance_m && !past_in_line {
                 continue;
             }
             let Some(goal) = self.cell_of(w) else {
@@ -514,6 +518,24 @@ mod tests {
             plan.goal,
             tour[plan.goal]
         );
+    }
+
+    #[test]
+    fn a_clear_waypoint_beside_the_robot_past_the_blockage_is_the_goal() {
+        // The tour goes back west to (1.5, 2.0) round a post at (1.3, 2.0), then on east along
+        // y = 2.3 past the robot, which stands at (2.0, 2.2).
+        let mut g = room();
+        g.set(26, 40, Cell::Occupied);
+        let mut d = Detour::new(DetourParams::default());
+        let pose = Pose2::new(2.0, 2.2, 0.0);
+        let mut tour = vec![Point2::new(1.75, 2.1), Point2::new(1.5, 2.0)];
+        tour.extend((0..12).map(|k| Point2::new(1.9 + 0.25 * k as f64, 2.5)));
+        let plan = d.plan(&g, pose, &[], &tour).unwrap();
+        assert_eq!(plan.goal, 2, "goal {:?}", tour[plan.goal]);
+        assert!(plan.length_m < 0.5);
+        // Without the post nothing is blocked, and the goal is a metre away as before.
+        let plan = d.plan(&room(), pose, &[], &tour).unwrap();
+        assert!(tour[plan.goal].dist(pose.position()) >= 1.0);
     }
 
     #[test]

@@ -18,8 +18,10 @@ const SAMPLE_M: f64 = 0.075;
 /// ... by multiples of this sideways, changing by at most one step from point to point: a slope
 /// of 1/3 turns the robot by under 20°, so the follower does not take the bend for a corner.
 const OFFSET_STEP_M: f64 = 0.025;
-/// Bends go no farther than this; a point needing more is left to the avoidance.
-const MAX_OFFSET_M: f64 = 0.35;
+/// Bends go no farther than this; a point needing more is left to the avoidance. Specks inside
+/// a shelf's outline can stand half a metre into the offset path (aws_bookstore's shelf 3: a
+/// 0.35 m bend left the path 0.22 m from one, and the robot swung wide there).
+const MAX_OFFSET_M: f64 = 0.6;
 /// Cost of a metre of missing clearance against a metre of bend (per sample point).
 const DEFICIT_WEIGHT: f64 = 100.0;
 
@@ -59,10 +61,45 @@ pub(crate) fn keep_clear(
     let k = (MAX_OFFSET_M / OFFSET_STEP_M).round() as i64;
     let states = (2 * k + 1) as usize;
     let offset = |s: usize| (s as i64 - k) as f64 * OFFSET_STEP_M;
+    let at = |i: usize, s: usize| pts[i].0 + pts[i].1 * offset(s);
+    // A bend may not stand on an obstacle, nor step across one (a thin wall, to the free space
+    // behind it), nor come nearer one than the path did where that was short of clear: trading
+    // one speck for another put a contour segment of aws_bookstore 0.17 m from a blob at
+    // (-5.4, 1.3) (the planner test caught it). The path as planned is always allowed,
+    // obstacles and all.
+    let blocked = |q: Point2| raw.at(grid, q) <= 0.0;
+    let mut standable: Vec<Vec<bool>> = (0..pts.len())
+        .map(|i| {
+            let least = raw.at(grid, pts[i].0).min(need);
+            (0..states)
+                .map(|s| {
+                    let q = at(i, s);
+                    s == k as usize || (!blocked(q) && raw.at(grid, q) >= least)
+                })
+                .collect()
+        })
+        .collect();
+    // The bend starts from the path's first point sideways, so that too crosses nothing.
+    for dir in [-1i64, 1] {
+        let mut cut = false;
+        for j in 1..=k {
+            let s = (k + dir * j) as usize;
+            cut |= blocked(at(0, s));
+            standable[0][s] &= !cut;
+        }
+    }
+    let step_clear = |i: usize, p: usize, s: usize| {
+        if p == k as usize && s == k as usize {
+            return true;
+        }
+        let (a, b) = (at(i - 1, p), at(i, s));
+        [0.25, 0.5, 0.75].iter().all(|&f| !blocked(a.lerp(b, f)))
+    };
     let cost = |i: usize, s: usize| {
-        let (q, n) = pts[i];
-        let o = offset(s);
-        DEFICIT_WEIGHT * deficit(q + n * o) + o.abs()
+        if !standable[i][s] {
+            return f64::INFINITY;
+        }
+        DEFICIT_WEIGHT * deficit(at(i, s)) + offset(s).abs()
     };
     // total[s]: the cheapest bend up to the current point ending at offset s; back[i][s]: the
     // offset it came from.
@@ -75,7 +112,7 @@ pub(crate) fn keep_clear(
         for (s, slot) in next.iter_mut().enumerate() {
             let lo = s.saturating_sub(1);
             for (p, &t) in total.iter().enumerate().take(s + 2).skip(lo) {
-                if t < *slot {
+                if t < *slot && step_clear(i, p, s) {
                     *slot = t;
                     from[s] = p as u8;
                 }
@@ -91,17 +128,38 @@ pub(crate) fn keep_clear(
         chosen[i] = s;
         s = usize::from(back[i][s]);
     }
-    let moved: Vec<Point2> = pts
-        .iter()
-        .zip(&chosen)
-        .map(|(&(q, n), &s)| q + n * offset(s))
-        .collect();
+    let moved: Vec<Point2> = chosen.iter().enumerate().map(|(i, &s)| at(i, s)).collect();
     let before: f64 = pts.iter().map(|&(q, _)| deficit(q)).sum();
     let after: f64 = moved.iter().map(|&q| deficit(q)).sum();
     if chosen.iter().all(|&s| offset(s) == 0.0) || after >= before {
         return None;
     }
-    Some(simplify(&moved, 0.25 * res))
+    // Offset far to the inside of a turn, consecutive points fold back on each other; a fold
+    // would send the robot back and forth, so only points that move on along the path stay.
+    // A step must go on along the path both where it starts and where it ends; a point it
+    // leaves from that is past the fold gives way (never the first).
+    let mut onward: Vec<(Point2, Point2)> = Vec::with_capacity(moved.len());
+    for (&(_, n), &q) in pts.iter().zip(&moved) {
+        let ahead = Point2::new(n.y, -n.x);
+        loop {
+            let Some(&(l, l_ahead)) = onward.last() else {
+                onward.push((q, ahead));
+                break;
+            };
+            let step = q - l;
+            if step.dot(ahead) <= 0.0 {
+                break;
+            }
+            if step.dot(l_ahead) <= 0.0 && onward.len() > 1 {
+                onward.pop();
+                continue;
+            }
+            onward.push((q, ahead));
+            break;
+        }
+    }
+    let onward: Vec<Point2> = onward.into_iter().map(|(q, _)| q).collect();
+    Some(simplify(&onward, 0.25 * res))
 }
 
 /// Douglas–Peucker to within `tol` (imageproc's, on an open polyline).
@@ -183,5 +241,71 @@ mod tests {
         let c = Clearance::new(&g);
         let path = [Point2::new(1.0, 1.05), Point2::new(5.0, 1.05)];
         assert_eq!(keep_clear(&path, &g, &c, 0.32), None);
+    }
+
+    /// Least clearance along `path`, sampled every centimetre.
+    fn least_clearance(path: &[Point2], g: &OccupancyGrid, c: &Clearance) -> f64 {
+        path.windows(2)
+            .flat_map(|w| {
+                let n = (w[0].dist(w[1]) / 0.01).ceil().max(1.0) as usize;
+                (0..=n).map(move |i| w[0].lerp(w[1], i as f64 / n as f64))
+            })
+            .map(|q| c.at(g, q))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn a_speck_standing_on_the_path_is_cleared() {
+        // A 0.15 m blob centred on the path: clearing it by 0.32 m takes a 0.4 m bend.
+        let mut g = OccupancyGrid::new(120, 60, 0.05, Pose2::default(), Cell::Free);
+        for (x, y) in [(59, 19), (60, 19), (61, 19), (59, 20), (60, 20), (61, 20)] {
+            g.set(x, y, Cell::Occupied);
+        }
+        let c = Clearance::new(&g);
+        let path = [Point2::new(0.5, 1.0), Point2::new(5.5, 1.0)];
+        let bent = keep_clear(&path, &g, &c, 0.32).unwrap();
+        let least = least_clearance(&bent, &g, &c);
+        assert!(least >= 0.32 - 0.03, "{least}");
+    }
+
+    #[test]
+    fn a_bend_inside_a_turn_does_not_fold_back() {
+        // The path runs east and turns north at (3, 1.5); a post just outside the corner pushes
+        // it to the inside, where offset points of the two legs cross.
+        let mut g = OccupancyGrid::new(120, 100, 0.05, Pose2::default(), Cell::Free);
+        g.set(62, 28, Cell::Occupied);
+        g.set(62, 27, Cell::Occupied);
+        let c = Clearance::new(&g);
+        let path = [
+            Point2::new(0.5, 1.5),
+            Point2::new(3.0, 1.5),
+            Point2::new(3.0, 4.5),
+        ];
+        let bent = keep_clear(&path, &g, &c, 0.32).unwrap();
+        assert!(least_clearance(&bent, &g, &c) >= 0.32 - 0.03);
+        // Every step goes on east or north: nothing turns back by more than a right angle.
+        for w in bent.windows(2) {
+            let step = w[1] - w[0];
+            assert!(step.x >= -1e-9 || step.y >= -1e-9, "{w:?}");
+            assert!(!(step.x < -1e-9 && step.y < -1e-9), "{w:?}");
+        }
+        for w in bent.windows(3) {
+            let (a, b) = (w[1] - w[0], w[2] - w[1]);
+            assert!(a.dot(b) > -1e-9, "folds back at {:?}", w[1]);
+        }
+    }
+
+    #[test]
+    fn a_gap_too_narrow_between_two_specks_is_gone_round() {
+        // Specks 0.15 m either side of the path: the gap between them is 0.25 m, and the way
+        // round the lower one is open.
+        let mut g = OccupancyGrid::new(120, 80, 0.05, Pose2::default(), Cell::Free);
+        g.set(60, 23, Cell::Occupied);
+        g.set(60, 16, Cell::Occupied);
+        let c = Clearance::new(&g);
+        let path = [Point2::new(0.5, 1.0), Point2::new(5.5, 1.0)];
+        let bent = keep_clear(&path, &g, &c, 0.32).unwrap();
+        let least = least_clearance(&bent, &g, &c);
+        assert!(least >= 0.32 - 0.03, "{least}: {bent:?}");
     }
 }
