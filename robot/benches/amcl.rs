@@ -151,6 +151,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         recovery_alpha_fast: 0.0,
         beam_combination: BeamCombination::SumOfCubes,
         odom_scale_gain: 0.0,
+        unmapped_beam_m: 0.0,
         ..ours.clone()
     };
     // Nav2's documented defaults (docs.nav2.org, configuring AMCL; nav2_bringup params).
@@ -172,6 +173,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         recovery_alpha_fast: 0.0,
         beam_combination: BeamCombination::SumOfCubes,
         odom_scale_gain: 0.0,
+        unmapped_beam_m: 0.0,
         ..ours.clone()
     };
     vec![
@@ -182,6 +184,13 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
             "ours, no odometry scale",
             AmclParams {
                 odom_scale_gain: 0.0,
+                ..ours.clone()
+            },
+        ),
+        (
+            "ours, every beam (no unmapped-beam test)",
+            AmclParams {
+                unmapped_beam_m: 0.0,
                 ..ours.clone()
             },
         ),

@@ -56,6 +56,13 @@ pub struct Amcl {
     beam_y: Vec<f32>,
     /// Scratch for their table indices.
     beam_idx: Vec<u32>,
+    /// Per valid beam of the scan: its endpoint (base frame, in cells) and whether the map
+    /// explains it ([`AmclParams::unmapped_beam_m`]). Grown to the scan's size once.
+    scan_x: Vec<f32>,
+    scan_y: Vec<f32>,
+    scan_mapped: Vec<bool>,
+    /// The field's value at [`AmclParams::unmapped_beam_m`].
+    mapped_level: u16,
     bins: BinCounter,
     /// Odometry at the last filter update; `None` until the first after an initialisation.
     last_odom: Option<Pose2>,
@@ -75,6 +82,7 @@ impl Amcl {
     pub fn new(map: &OccupancyGrid, params: AmclParams, seed: u64) -> Result<Self, AmclError> {
         check(&params)?;
         let field = LikelihoodField::new(map, &params)?;
+        let mapped_level = field.level(&params, params.unmapped_beam_m);
         let free_cells: Vec<u32> = map
             .cells()
             .iter()
@@ -110,6 +118,10 @@ impl Amcl {
             beam_x: Vec::with_capacity(beams),
             beam_y: Vec::with_capacity(beams),
             beam_idx: vec![0; beams],
+            scan_x: Vec::new(),
+            scan_y: Vec::new(),
+            scan_mapped: Vec::new(),
+            mapped_level,
             bins: BinCounter::new(cap),
             last_odom: None,
             updates_since_resample: 0,
@@ -181,7 +193,10 @@ impl Amcl {
             }
         };
         self.last_odom = Some(odom);
-        let beams = self.prepare_beams(scan);
+        let cov = &self.estimate.cov;
+        let converged = cov[0][0] + cov[1][1] < CALIBRATE_MAX_VAR_M2;
+        let judge_from = predicted.filter(|_| converged && self.params.unmapped_beam_m > 0.0);
+        let beams = self.prepare_beams(scan, judge_from);
         if beams > 0 {
             self.weigh(beams);
         } else {
@@ -322,45 +337,71 @@ impl Amcl {
         }
     }
 
-    /// Picks up to `laser_max_beams` valid returns, evenly spread over the valid ones, and puts
-    /// their endpoints in the base frame (field cells). Returns how many.
-    fn prepare_beams(&mut self, scan: &LaserScan) -> usize {
+    /// Picks up to `laser_max_beams` valid returns, evenly spread, and puts their endpoints in
+    /// the base frame (field cells). Returns how many. Seen from `judge_from`, returns the map
+    /// does not explain are left out first (unless they are most of the scan).
+    fn prepare_beams(&mut self, scan: &LaserScan, judge_from: Option<Pose2>) -> usize {
         let max_range = scan.range_max_m.min(self.params.laser_max_range);
         let valid = |r: f32| r.is_finite() && r > 0.0 && f64::from(r) < max_range;
-        let total = scan.ranges.iter().filter(|&&r| valid(r)).count();
-        self.beam_x.clear();
-        self.beam_y.clear();
-        let want = self.params.laser_max_beams.min(total);
-        if want == 0 {
-            return 0;
-        }
         let laser = self.params.laser_pose;
         let s = self.field.inv_res();
-        let mut k = 0;
-        let mut next = 0;
-        for (seen, (i, &r)) in scan
-            .ranges
-            .iter()
-            .enumerate()
-            .filter(|(_, &r)| valid(r))
-            .enumerate()
-        {
-            if seen != next {
+        self.scan_x.clear();
+        self.scan_y.clear();
+        self.scan_mapped.clear();
+        for (i, &r) in scan.ranges.iter().enumerate() {
+            if !valid(r) {
                 continue;
             }
             let r = f64::from(r);
             let (sa, ca) = scan.angle(i).sin_cos();
             let e = laser.transform_point(Point2::new(r * ca, r * sa));
-            self.beam_x.push((e.x * s) as f32);
-            self.beam_y.push((e.y * s) as f32);
+            self.scan_x.push((e.x * s) as f32);
+            self.scan_y.push((e.y * s) as f32);
+        }
+        let total = self.scan_x.len();
+        match judge_from {
+            Some(at) => {
+                let (sn, cs) = at.theta.sin_cos();
+                let placed = self.field.place(at.x, at.y, cs, sn);
+                let level = self.mapped_level;
+                let field = &self.field;
+                self.scan_mapped.extend(
+                    self.scan_x
+                        .iter()
+                        .zip(&self.scan_y)
+                        .map(|(&x, &y)| field.value(placed, x, y) >= level),
+                );
+                let unmapped = self.scan_mapped.iter().filter(|m| !**m).count();
+                if unmapped as f64 > self.params.unmapped_max_fraction * total as f64 {
+                    self.scan_mapped.iter_mut().for_each(|m| *m = true);
+                }
+            }
+            None => self.scan_mapped.resize(total, true),
+        }
+        let usable = self.scan_mapped.iter().filter(|m| **m).count();
+        self.beam_x.clear();
+        self.beam_y.clear();
+        let want = self.params.laser_max_beams.min(usable);
+        if want == 0 {
+            return 0;
+        }
+        let mut k = 0;
+        let mut next = 0;
+        let kept = (0..total).filter(|&j| self.scan_mapped[j]);
+        for (seen, j) in kept.enumerate() {
+            if seen != next {
+                continue;
+            }
+            self.beam_x.push(self.scan_x[j]);
+            self.beam_y.push(self.scan_y[j]);
             k += 1;
             if k == want {
                 break;
             }
             next = if want == 1 {
-                total
+                usable
             } else {
-                k * (total - 1) / (want - 1)
+                k * (usable - 1) / (want - 1)
             };
         }
         self.beam_x.len()
@@ -642,6 +683,12 @@ fn check(p: &AmclParams) -> Result<(), AmclError> {
     if !(non_negative(p.odom_scale_limit) && p.odom_scale_limit < 0.5) {
         return bad("odom_scale_limit", "must be in [0, 0.5)");
     }
+    if !(non_negative(p.unmapped_beam_m) && p.unmapped_beam_m <= p.likelihood_max_dist) {
+        return bad("unmapped_beam_m", "must be in [0, likelihood_max_dist]");
+    }
+    if !(non_negative(p.unmapped_max_fraction) && p.unmapped_max_fraction <= 1.0) {
+        return bad("unmapped_max_fraction", "must be in [0, 1]");
+    }
     let lp = p.laser_pose;
     if !(lp.x.is_finite() && lp.y.is_finite() && lp.theta.is_finite()) {
         return bad("laser_pose", "must be finite");
@@ -677,6 +724,76 @@ mod tests {
         let bad = [[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 4.0]];
         let l = cholesky(&bad);
         assert_eq!(l, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 2.0]]);
+    }
+
+    /// A 6 × 4 m room (0.05 m cells) and, from (3, 2) facing +x, a scan of 50 beams over
+    /// ±0.3 rad that all reach the east wall, but for the first `short` of them, which stop
+    /// 0.5 m before it (on a box the map does not have).
+    fn room_and_scan(short: usize) -> (OccupancyGrid, LaserScan) {
+        let mut g = OccupancyGrid::new(120, 80, 0.05, Pose2::default(), Cell::Free);
+        for y in 0..80 {
+            g.set(119, y, Cell::Occupied);
+        }
+        let laser_x = 3.0 + AmclParams::default().laser_pose.x;
+        let (n, a0) = (50, -0.3);
+        let inc = 0.6 / (n - 1) as f64;
+        let ranges = (0..n)
+            .map(|i| {
+                let to_wall = (5.975 - laser_x) / (a0 + i as f64 * inc).cos();
+                (if i < short { to_wall - 0.5 } else { to_wall }) as f32
+            })
+            .collect();
+        let scan = LaserScan {
+            stamp_ns: 0,
+            angle_min_rad: a0,
+            angle_increment_rad: inc,
+            range_max_m: 30.0,
+            ranges,
+        };
+        (g, scan)
+    }
+
+    #[test]
+    fn beams_the_map_does_not_explain_are_left_out_unless_they_are_most() {
+        let at = Pose2::new(3.0, 2.0, 0.0);
+        let (g, scan) = room_and_scan(10);
+        let mut amcl = Amcl::new(&g, AmclParams::default(), 0).unwrap();
+        assert_eq!(amcl.prepare_beams(&scan, None), 50);
+        assert_eq!(amcl.prepare_beams(&scan, Some(at)), 40);
+        // Every beam kept ends on the wall: its x (base frame, cells) is the wall's.
+        let wall = (5.975 - 3.0) / 0.05;
+        assert!(amcl
+            .beam_x
+            .iter()
+            .all(|&x| (f64::from(x) - wall).abs() < 1.0));
+        // Seen from a pose 0.3 m off, most beams disagree: the pose, not the scene, is wrong,
+        // and every beam counts.
+        assert_eq!(
+            amcl.prepare_beams(&scan, Some(Pose2::new(2.7, 2.0, 0.0))),
+            50
+        );
+        let (g, scan) = room_and_scan(30);
+        let mut amcl = Amcl::new(&g, AmclParams::default(), 0).unwrap();
+        assert_eq!(amcl.prepare_beams(&scan, Some(at)), 50);
+        // In the filter: the first update after an initialisation has no prediction to judge
+        // from; the next one (the base moved 6 cm) leaves the box out, unless told not to.
+        let (g, scan) = room_and_scan(10);
+        for (unmapped_beam_m, second) in [(0.15, 40), (0.0, 50)] {
+            let p = AmclParams {
+                unmapped_beam_m,
+                ..AmclParams::default()
+            };
+            let mut amcl = Amcl::new(&g, p, 0).unwrap();
+            amcl.init_pose(at, [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]]);
+            assert!(amcl.update(Pose2::default(), &scan));
+            assert_eq!(amcl.beam_x.len(), 50);
+            assert!(amcl.update(Pose2::new(0.06, 0.0, 0.0), &scan));
+            assert_eq!(
+                amcl.beam_x.len(),
+                second,
+                "unmapped_beam_m {unmapped_beam_m}"
+            );
+        }
     }
 
     #[test]

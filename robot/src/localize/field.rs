@@ -136,6 +136,26 @@ impl LikelihoodField {
         (gx as f32, gy as f32, fc as f32, fs as f32)
     }
 
+    /// The quantised value of an endpoint `d` metres from the nearest obstacle: values at or
+    /// above it are that near or nearer (the terms fall with distance).
+    pub(crate) fn level(&self, p: &AmclParams, d: f64) -> u16 {
+        if self.step > 0.0 {
+            ((term(p, d) - self.lo) / self.step)
+                .round()
+                .clamp(0.0, f64::from(u16::MAX)) as u16
+        } else {
+            0
+        }
+    }
+
+    /// The quantised value of one endpoint `(x, y)` (base frame, in cells) seen from a base
+    /// placed by [`Self::place`].
+    pub(crate) fn value(&self, placed: (f32, f32, f32, f32), x: f32, y: f32) -> u16 {
+        let mut idx = [0u32];
+        let q = self.score_portable(placed, &[x], &[y], &mut idx);
+        u16::try_from(q).unwrap_or(u16::MAX)
+    }
+
     pub(crate) fn inv_res(&self) -> f64 {
         self.inv_res
     }

@@ -86,6 +86,18 @@ pub struct AmclParams {
     pub odom_scale_gain: f64,
     /// ... within 1 ± this.
     pub odom_scale_limit: f64,
+    /// Beams that end farther than this (m) from every mapped obstacle, seen from where a
+    /// converged filter predicts the robot is, hit something the map does not have (a person,
+    /// a box) and are left out of the update; 0 keeps every beam. Kept in, a box standing
+    /// 0.2–0.5 m off a shelf scored best for particles that put its face on the shelf, and
+    /// dragged the estimate up to 14 cm toward it. ROS amcl's `do_beamskip` has the same aim
+    /// (off by default there), decided per particle.
+    pub unmapped_beam_m: f64,
+    /// ... unless more than this fraction of the valid beams would go: then the pose, not the
+    /// scene, is what disagrees, and every beam counts. At 0.35 or 0.5 a kidnapped filter
+    /// that had settled 0.1–0.2 m off stayed there (`recovers_from_kidnapping`): the beams
+    /// that said so were the ones left out.
+    pub unmapped_max_fraction: f64,
 }
 
 impl Default for AmclParams {
@@ -112,6 +124,8 @@ impl Default for AmclParams {
             beam_exponent: 0.1,
             odom_scale_gain: 0.005,
             odom_scale_limit: 0.05,
+            unmapped_beam_m: 0.15,
+            unmapped_max_fraction: 0.25,
         }
     }
 }
