@@ -56,11 +56,10 @@ pub struct Amcl {
     beam_y: Vec<f32>,
     /// Scratch for their table indices.
     beam_idx: Vec<u32>,
-    /// Per valid beam of the scan: its endpoint (base frame, in cells) and whether the map
-    /// explains it ([`AmclParams::unmapped_beam_m`]). Grown to the scan's size once.
-    scan_x: Vec<f32>,
-    scan_y: Vec<f32>,
-    scan_mapped: Vec<bool>,
+    /// Indices of the scan's beams that can be used, and scratch for those the map explains
+    /// ([`AmclParams::unmapped_beam_m`]). Grown to the scan's size once.
+    usable: Vec<u32>,
+    mapped: Vec<u32>,
     /// The field's value at [`AmclParams::unmapped_beam_m`].
     mapped_level: u16,
     bins: BinCounter,
@@ -118,9 +117,8 @@ impl Amcl {
             beam_x: Vec::with_capacity(beams),
             beam_y: Vec::with_capacity(beams),
             beam_idx: vec![0; beams],
-            scan_x: Vec::new(),
-            scan_y: Vec::new(),
-            scan_mapped: Vec::new(),
+            usable: Vec::new(),
+            mapped: Vec::new(),
             mapped_level,
             bins: BinCounter::new(cap),
             last_odom: None,
@@ -345,64 +343,47 @@ impl Amcl {
         let valid = |r: f32| r.is_finite() && r > 0.0 && f64::from(r) < max_range;
         let laser = self.params.laser_pose;
         let s = self.field.inv_res();
-        self.scan_x.clear();
-        self.scan_y.clear();
-        self.scan_mapped.clear();
-        for (i, &r) in scan.ranges.iter().enumerate() {
-            if !valid(r) {
-                continue;
-            }
-            let r = f64::from(r);
+        let endpoint = |i: usize| {
+            let r = f64::from(scan.ranges[i]);
             let (sa, ca) = scan.angle(i).sin_cos();
             let e = laser.transform_point(Point2::new(r * ca, r * sa));
-            self.scan_x.push((e.x * s) as f32);
-            self.scan_y.push((e.y * s) as f32);
-        }
-        let total = self.scan_x.len();
-        match judge_from {
-            Some(at) => {
-                let (sn, cs) = at.theta.sin_cos();
-                let placed = self.field.place(at.x, at.y, cs, sn);
-                let level = self.mapped_level;
-                let field = &self.field;
-                self.scan_mapped.extend(
-                    self.scan_x
-                        .iter()
-                        .zip(&self.scan_y)
-                        .map(|(&x, &y)| field.value(placed, x, y) >= level),
-                );
-                let unmapped = self.scan_mapped.iter().filter(|m| !**m).count();
-                if unmapped as f64 > self.params.unmapped_max_fraction * total as f64 {
-                    self.scan_mapped.iter_mut().for_each(|m| *m = true);
-                }
+            ((e.x * s) as f32, (e.y * s) as f32)
+        };
+        self.usable.clear();
+        self.usable.extend(
+            (0..scan.ranges.len())
+                .filter(|&i| valid(scan.ranges[i]))
+                .map(|i| i as u32),
+        );
+        // Only a judged scan places every beam; otherwise only the chosen ones are.
+        if let Some(at) = judge_from {
+            let (sn, cs) = at.theta.sin_cos();
+            let placed = self.field.place(at.x, at.y, cs, sn);
+            let (field, level) = (&self.field, self.mapped_level);
+            let total = self.usable.len();
+            self.mapped.clear();
+            self.mapped.extend(self.usable.iter().copied().filter(|&i| {
+                let (x, y) = endpoint(i as usize);
+                field.value(placed, x, y) >= level
+            }));
+            let unmapped = total - self.mapped.len();
+            if unmapped as f64 <= self.params.unmapped_max_fraction * total as f64 {
+                std::mem::swap(&mut self.usable, &mut self.mapped);
             }
-            None => self.scan_mapped.resize(total, true),
         }
-        let usable = self.scan_mapped.iter().filter(|m| **m).count();
+        let usable = self.usable.len();
         self.beam_x.clear();
         self.beam_y.clear();
         let want = self.params.laser_max_beams.min(usable);
-        if want == 0 {
-            return 0;
-        }
-        let mut k = 0;
-        let mut next = 0;
-        let kept = (0..total).filter(|&j| self.scan_mapped[j]);
-        for (seen, j) in kept.enumerate() {
-            if seen != next {
-                continue;
-            }
-            self.beam_x.push(self.scan_x[j]);
-            self.beam_y.push(self.scan_y[j]);
-            k += 1;
-            if k == want {
-                break;
-            }
-            next = if want == 1 {
-                usable
+        for k in 0..want {
+            let j = if want == 1 {
+                0
             } else {
                 k * (usable - 1) / (want - 1)
             };
+            let (x, y) = endpoint(self.usable[j] as usize);
+            self.beam_x.push(x);
+            self.beam_y.push(y);
         }
         self.beam_x.len()
     }
