@@ -122,6 +122,22 @@ fn an_inprocess_run_log_checks_exports_and_replays() {
     let r = replay(&log, &grid).unwrap();
     assert_eq!(r.cycles, report.cycles);
     assert!(r.outputs_compared >= 3 * report.cycles);
+    // The slowest cycles, each paired with its logged duration, slowest first.
+    assert_eq!(r.slowest_logged.len(), 5);
+    assert_eq!(r.slowest_replayed.len(), 5);
+    let logged: Vec<u64> = r
+        .slowest_logged
+        .iter()
+        .map(|c| c.logged_ns.unwrap())
+        .collect();
+    assert!(logged.windows(2).all(|w| w[0] >= w[1]), "{logged:?}");
+    assert!((report.loop_max_ms - logged[0] as f64 * 1e-6).abs() < 1e-6);
+    let replayed: Vec<u64> = r.slowest_replayed.iter().map(|c| c.replayed_ns).collect();
+    assert!(replayed.windows(2).all(|w| w[0] >= w[1]) && replayed[4] > 0);
+    assert!(r
+        .slowest_replayed
+        .iter()
+        .all(|c| c.logged_ns.is_some() && c.cycle >= 1 && c.cycle <= r.cycles));
     robot::cmd::replay::run(robot::cmd::replay::Args {
         log: log.clone(),
         map: None,

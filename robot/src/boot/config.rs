@@ -47,6 +47,7 @@ struct RawConfig {
     speed_mps: Option<f64>,
     max_duration_s: Option<f64>,
     seed: Option<u64>,
+    realtime_priority: Option<u8>,
     schedule: RawSchedule,
     devices: RawDevices,
     calibration: Option<RawCalibration>,
@@ -152,6 +153,8 @@ pub struct RobotConfig {
     pub speed_mps: f64,
     pub max_duration_s: Option<f64>,
     pub seed: u64,
+    /// The control loop's SCHED_FIFO priority during a tour; 0 leaves it at normal priority.
+    pub realtime_priority: u8,
     pub schedule: Schedule,
     pub devices: Devices,
     pub calibration: CameraCalibration,
@@ -162,6 +165,10 @@ pub struct RobotConfig {
 
 /// The platform's top speed (see `robot drive --speed`).
 const MAX_SPEED_MPS: f64 = 1.4;
+
+/// SCHED_FIFO's highest priority on Linux; the kernel's own threads run at up to 50 and a
+/// control loop is usually put below them (see `robot drive --realtime-priority`).
+const MAX_RT_PRIORITY: u8 = 99;
 
 impl RobotConfig {
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -226,6 +233,15 @@ impl RobotConfig {
             if !(d.is_finite() && d > 0.0) {
                 return Err(value("max_duration_s", format!("{d} is not positive")));
             }
+        }
+        let realtime_priority = raw
+            .realtime_priority
+            .unwrap_or(crate::control::realtime::DEFAULT_PRIORITY);
+        if realtime_priority > MAX_RT_PRIORITY {
+            return Err(value(
+                "realtime_priority",
+                format!("{realtime_priority} is outside 0..={MAX_RT_PRIORITY} (0: off)"),
+            ));
         }
         let s = &raw.schedule;
         // A day has 1440 minutes; a longer lead or window is a typo (hours for minutes).
@@ -357,6 +373,7 @@ impl RobotConfig {
             speed_mps,
             max_duration_s: raw.max_duration_s,
             seed: raw.seed.unwrap_or(0),
+            realtime_priority,
             schedule,
             devices,
             calibration,
@@ -450,6 +467,7 @@ disk_min_mb = 2048
         assert_eq!(c.checks.disk_min_bytes, 2048 << 20);
         assert_eq!(c.wheels, NOMINAL_WHEELS);
         assert_eq!(c.speed_mps, 0.5);
+        assert_eq!(c.realtime_priority, 40);
         let sun = "2026-12-20".parse().unwrap();
         assert_eq!(c.schedule.hours(sun), None);
     }
@@ -484,6 +502,11 @@ disk_min_mb = 2048
             ("http://dock.local:8080/", "dock.local", "dock.url"),
             ("robot = \"robot-1\"", "robot = \"../r\"", ": robot:"),
             ("log_dir = ", "speed_mps = 3.0\nlog_dir = ", "speed_mps"),
+            (
+                "log_dir = ",
+                "realtime_priority = 120\nlog_dir = ",
+                "realtime_priority",
+            ),
             ("tour = \"tour.json\"", "", "tour"),
             (
                 "tour = \"tour.json\"",

@@ -266,6 +266,7 @@ impl DayLoop<'_> {
                     self.clock.now(),
                 ))),
             seed: cfg.seed,
+            realtime_priority: cfg.realtime_priority,
             max_duration: cfg.max_duration_s,
             speed: cfg.speed_mps,
             robot_id: cfg.robot.clone(),

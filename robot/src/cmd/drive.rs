@@ -43,6 +43,12 @@ pub struct Args {
     /// Seed of the localization filter.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The control loop's SCHED_FIFO priority while driving (1-99; 0 leaves it at normal
+    /// priority). Without the right to it (CAP_SYS_NICE or an rtprio limit) the tour runs
+    /// anyway, with a warning.
+    #[arg(long, default_value_t = crate::control::realtime::DEFAULT_PRIORITY,
+          value_parser = clap::value_parser!(u8).range(0..=99))]
+    pub realtime_priority: u8,
     /// Stop after this many seconds even if the tour is not done.
     #[arg(long)]
     pub max_duration: Option<f64>,
@@ -90,6 +96,8 @@ pub struct TourSpec {
     pub out: PathBuf,
     pub log: PathBuf,
     pub seed: u64,
+    /// SCHED_FIFO priority of the loop; 0: normal scheduling.
+    pub realtime_priority: u8,
     pub max_duration: Option<f64>,
     pub speed: f64,
     pub robot_id: String,
@@ -122,6 +130,7 @@ impl TourSpec {
             motor: args.motor,
             out: args.out,
             seed: args.seed,
+            realtime_priority: args.realtime_priority,
             max_duration: args.max_duration,
             speed: args.speed,
             robot_id: args.robot_id,
@@ -214,6 +223,16 @@ pub fn drive_tour(args: &TourSpec, stop: &AtomicBool) -> Result<TourOutcome> {
         tour.waypoints.len(),
         tour.total_length_m
     );
+    let realtime = args.realtime_priority > 0;
+    if realtime {
+        match crate::control::realtime::enter(i32::from(args.realtime_priority)) {
+            Ok(()) => eprintln!(
+                "robot drive: control loop at SCHED_FIFO {}, memory locked",
+                args.realtime_priority
+            ),
+            Err(e) => eprintln!("robot drive: warning: normal priority: {e}"),
+        }
+    }
     let summary = live::run(
         &mut controller,
         lidar,
@@ -223,6 +242,9 @@ pub fn drive_tour(args: &TourSpec, stop: &AtomicBool) -> Result<TourOutcome> {
         &mut timing,
         &mut [&mut recorder, &mut runlog],
     );
+    if realtime {
+        crate::control::realtime::leave();
+    }
     let camera = camera.map(|(thread, dropped)| (thread.stop(), dropped.load(Ordering::Relaxed)));
     recorder.finish().context("cannot write the run record")?;
     let end = if summary.finished {

@@ -38,5 +38,23 @@ pub fn run(args: Args) -> Result<()> {
         "reproduced: {} cycles, {} outputs identical",
         report.cycles, report.outputs_compared
     );
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    for (title, list) in [
+        ("slowest on the robot", &report.slowest_logged),
+        ("slowest in this replay", &report.slowest_replayed),
+    ] {
+        println!("{title}:");
+        for c in list {
+            let logged = c
+                .logged_ns
+                .map_or("(not logged)".to_owned(), |ns| format!("{:8.3} ms", ms(ns)));
+            println!(
+                "  cycle {:>7}  t = {:9.3} s  robot {logged}  replay {:8.3} ms",
+                c.cycle,
+                ms(c.now_ns) * 1e-3,
+                ms(c.replayed_ns)
+            );
+        }
+    }
     Ok(())
 }

@@ -5,6 +5,7 @@
 pub mod clock;
 pub mod follow;
 pub mod live;
+pub mod realtime;
 pub mod record;
 pub mod step;
 pub mod timing;

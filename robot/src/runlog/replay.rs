@@ -12,6 +12,10 @@ use crate::laser::LaserScan;
 use shared::map::OccupancyGrid;
 use shared::runlog::{Cycle, Header, Record};
 use std::path::Path;
+use std::time::Instant;
+
+/// How many of the slowest cycles a replay reports.
+const SLOWEST: usize = 5;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
@@ -46,6 +50,22 @@ pub struct ReplayReport {
     /// What is wrong with the log itself (damage, a missing End); replay covers what is
     /// readable.
     pub problems: Vec<String>,
+    /// The cycles the robot took longest over, slowest first, each with what it costs again
+    /// here: a cycle slow in both was slow computation, one slow only on the robot was the
+    /// machine (preemption, I/O), which is what a deadline miss needs told apart.
+    pub slowest_logged: Vec<CycleCost>,
+    /// The cycles slowest in this replay, slowest first.
+    pub slowest_replayed: Vec<CycleCost>,
+}
+
+/// One cycle's duration on the robot (from its LoopTiming record) and in the replay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CycleCost {
+    /// 1-based, as in [`ReplayError::Differs`].
+    pub cycle: u64,
+    pub now_ns: u64,
+    pub logged_ns: Option<u64>,
+    pub replayed_ns: u64,
 }
 
 /// The header of a run, for finding its map before replaying.
@@ -77,6 +97,7 @@ pub fn replay(dir: &Path, map: &OccupancyGrid) -> Result<ReplayReport, ReplayErr
     let mut scan_seq = None;
     let mut pending: Option<(Cycle, Vec<Record>)> = None;
     let mut logged: Vec<Record> = Vec::new();
+    let mut costs: Vec<CycleCost> = Vec::new();
     for record in reader.by_ref() {
         match record {
             Record::Scan(s) => {
@@ -110,7 +131,14 @@ pub fn replay(dir: &Path, map: &OccupancyGrid) -> Result<ReplayReport, ReplayErr
                     }),
                     device_fault: c.device_fault,
                 };
+                let clock = Instant::now();
                 let out = controller.step(&input);
+                costs.push(CycleCost {
+                    cycle: report.cycles,
+                    now_ns: c.now_ns,
+                    logged_ns: None,
+                    replayed_ns: u64::try_from(clock.elapsed().as_nanos()).unwrap_or(u64::MAX),
+                });
                 let mut expected = Vec::new();
                 output_records(&c, &out, controller.odometry_pose(), |r| expected.push(r));
                 pending = Some((c, expected));
@@ -119,8 +147,13 @@ pub fn replay(dir: &Path, map: &OccupancyGrid) -> Result<ReplayReport, ReplayErr
             | Record::PoseEstimate(_)
             | Record::WheelCommand(_)
             | Record::Event(_)) => logged.push(r),
-            Record::Header(_) | Record::LoopTiming(_) | Record::CameraFrame(_) | Record::End(_) => {
+            Record::LoopTiming(t) => {
+                // Written right after its cycle's outputs.
+                if let Some(cost) = costs.last_mut().filter(|c| c.now_ns == t.cycle_start_ns) {
+                    cost.logged_ns = Some(t.duration_ns);
+                }
             }
+            Record::Header(_) | Record::CameraFrame(_) | Record::End(_) => {}
         }
     }
     if let Some((prev, expected)) = pending.take() {
@@ -132,6 +165,10 @@ pub fn replay(dir: &Path, map: &OccupancyGrid) -> Result<ReplayReport, ReplayErr
         .filter(|p| !matches!(p, Problem::NoHeader))
         .map(|p| p.to_string())
         .collect();
+    costs.sort_by_key(|c| std::cmp::Reverse(c.replayed_ns));
+    report.slowest_replayed = costs.iter().take(SLOWEST).copied().collect();
+    costs.sort_by_key(|c| std::cmp::Reverse(c.logged_ns));
+    report.slowest_logged = costs.iter().take(SLOWEST).copied().collect();
     Ok(report)
 }
 
