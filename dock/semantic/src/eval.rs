@@ -26,6 +26,19 @@ pub struct Evaluation {
     pub mean_department_length_error_m: f64,
     /// Mean over the truth's departments of |measured − true| / true.
     pub mean_department_length_error_pct: f64,
+    /// Mean over department sections (one department's stretch of one shelf side, the unit
+    /// the paper measures: its model store has one section per department) of |measured −
+    /// true| length: a true section is measured by the map's section of its department that
+    /// overlaps it most (0 m if none), and a map section overlapping no true section of its
+    /// department counts its whole length.
+    #[serde(default)]
+    pub mean_section_length_error_m: f64,
+    /// Mean over the true sections of |measured − true| / true.
+    #[serde(default)]
+    pub mean_section_length_error_pct: f64,
+    /// True sections plus the map's sections that match none.
+    #[serde(default)]
+    pub sections_compared: usize,
     /// Matched products whose most likely class after template classification is wrong.
     pub misclassified_before: usize,
     /// … and whose class after segmentation is wrong (or none).
@@ -71,6 +84,16 @@ pub fn evaluate(map: &SemanticMap, truth: &Stocking) -> Result<Evaluation, EvalE
     }
     let wrong: f64 = wrong_len.values().sum();
 
+    let mut sections = SectionErrors::default();
+    for side in &truth.sides {
+        let predicted: Vec<&DepartmentSection> = map
+            .sections
+            .iter()
+            .filter(|s| s.shelf == side.shelf && s.side == side.side)
+            .collect();
+        sections.add_side(side, &predicted);
+    }
+
     let mut measured: BTreeMap<String, f64> = BTreeMap::new();
     for s in &map.sections {
         *measured.entry(s.department.clone()).or_default() += s.length_m().max(0.0);
@@ -114,6 +137,9 @@ pub fn evaluate(map: &SemanticMap, truth: &Stocking) -> Result<Evaluation, EvalE
         overall_department_error: wrong / total,
         mean_department_length_error_m: abs_sum / ids.len().max(1) as f64,
         mean_department_length_error_pct: 100.0 * pct_sum / pct_n.max(1) as f64,
+        mean_section_length_error_m: sections.abs_sum / sections.n.max(1) as f64,
+        mean_section_length_error_pct: 100.0 * sections.pct_sum / sections.n_true.max(1) as f64,
+        sections_compared: sections.n,
         misclassified_before,
         misclassified_after,
         matched_products: pairs.len(),
@@ -157,6 +183,55 @@ fn compare_side(
             .map(|s| s.department.as_str());
         if label != Some(truth) {
             *wrong_len.entry(truth.to_string()).or_default() += b - a;
+        }
+    }
+}
+
+/// Sums for the per-section length error.
+#[derive(Default)]
+struct SectionErrors {
+    abs_sum: f64,
+    pct_sum: f64,
+    n: usize,
+    n_true: usize,
+}
+
+impl SectionErrors {
+    fn add_side(&mut self, side: &SideStock, predicted: &[&DepartmentSection]) {
+        let overlap = |a: (f64, f64), b: (f64, f64)| (a.1.min(b.1) - a.0.max(b.0)).max(0.0);
+        let mut matched = vec![false; predicted.len()];
+        for t in &side.sections {
+            let span = (t.start_m, t.end_m);
+            let true_len = t.end_m - t.start_m;
+            if true_len <= 0.0 {
+                continue;
+            }
+            let best = predicted
+                .iter()
+                .enumerate()
+                .filter(|(_, p)| p.department == t.department)
+                .map(|(i, p)| (i, overlap(span, (p.start_m, p.end_m))))
+                .filter(|&(_, o)| o > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            let measured = best.map_or(0.0, |(i, _)| {
+                matched[i] = true;
+                predicted[i].length_m().max(0.0)
+            });
+            let err = (measured - true_len).abs();
+            self.abs_sum += err;
+            self.pct_sum += err / true_len;
+            self.n += 1;
+            self.n_true += 1;
+        }
+        for (p, _) in predicted.iter().zip(&matched).filter(|(_, &m)| !m) {
+            let of_its_department = side.sections.iter().any(|t| {
+                t.department == p.department
+                    && overlap((t.start_m, t.end_m), (p.start_m, p.end_m)) > 0.0
+            });
+            if !of_its_department {
+                self.abs_sum += p.length_m().max(0.0);
+                self.n += 1;
+            }
         }
     }
 }
@@ -220,6 +295,13 @@ impl Evaluation {
             "mean department length error        {:6.1} cm ({:.1} %)",
             100.0 * self.mean_department_length_error_m,
             self.mean_department_length_error_pct
+        );
+        let _ = writeln!(
+            out,
+            "mean section length error           {:6.1} cm ({:.1} %, {} sections)",
+            100.0 * self.mean_section_length_error_m,
+            self.mean_section_length_error_pct,
+            self.sections_compared
         );
         let _ = writeln!(
             out,
@@ -379,6 +461,10 @@ mod tests {
         // Both departments off by 0.5 m: 25 % of 2 m each.
         assert!((e.mean_department_length_error_m - 0.5).abs() < 1e-12);
         assert!((e.mean_department_length_error_pct - 25.0).abs() < 1e-9);
+        // Per section the same: a's section 0.5 m long, b's 0.5 m short.
+        assert!((e.mean_section_length_error_m - 0.5).abs() < 1e-12);
+        assert!((e.mean_section_length_error_pct - 25.0).abs() < 1e-9);
+        assert_eq!(e.sections_compared, 2);
         assert_eq!(
             (e.matched_products, e.detected_objects, e.true_facings),
             (3, 4, 4)
@@ -398,6 +484,44 @@ mod tests {
             assert!(json.get(key).is_some(), "{key}");
         }
         assert!(e.table().contains("Aisle A (a)"));
+    }
+
+    /// A department's total can be right while each of its sections is wrong; the section
+    /// figure sees it, and a section of a department the side does not have counts whole.
+    #[test]
+    fn section_errors_do_not_cancel_and_spurious_sections_count_whole() {
+        let (mut map, mut truth) = case();
+        // Truth a [0, 1) b [1, 2) a [2, 4); map a [0, 1.5) b [1.5, 2.5) a [2.5, 4):
+        // a's total 3 m is right, b's 1 m too.
+        truth.sides[0].sections = vec![
+            section("a", 0.0, 1.0),
+            section("b", 1.0, 2.0),
+            section("a", 2.0, 4.0),
+        ];
+        let sec = map.sections[0].clone();
+        let mk = |d: &str, a: f64, b: f64| DepartmentSection {
+            department: d.into(),
+            start_m: a,
+            end_m: b,
+            ..sec.clone()
+        };
+        map.sections = vec![mk("a", 0.0, 1.5), mk("b", 1.5, 2.5), mk("a", 2.5, 4.0)];
+        let e = evaluate(&map, &truth).unwrap();
+        assert!(e.mean_department_length_error_m.abs() < 1e-12);
+        // 0.5, 0 and 0.5 m off.
+        assert!((e.mean_section_length_error_m - 1.0 / 3.0).abs() < 1e-12);
+        assert!((e.mean_section_length_error_pct - 100.0 * (0.5 + 0.0 + 0.25) / 3.0).abs() < 1e-9);
+        assert_eq!(e.sections_compared, 3);
+        // A map section of a department the side does not have: its 0.5 m counts in full.
+        map.sections = vec![
+            mk("a", 0.0, 1.0),
+            mk("b", 1.0, 2.0),
+            mk("c", 2.0, 2.5),
+            mk("a", 2.5, 4.0),
+        ];
+        let e = evaluate(&map, &truth).unwrap();
+        assert_eq!(e.sections_compared, 4);
+        assert!((e.mean_section_length_error_m - (0.0 + 0.0 + 0.5 + 0.5) / 4.0).abs() < 1e-12);
     }
 
     #[test]

@@ -13,12 +13,19 @@ pub struct VirtualMapConfig {
     /// object on the same side is that object seen again. Below half a narrow product's width
     /// (about 7 cm) so neighbours stay apart, above the projection's few-centimetre scatter.
     pub merge_distance_m: f64,
+    /// A sighting whose most likely class is an object's most likely class merges into it
+    /// when their centres are within this fraction of that product's width along the face
+    /// and of its height up it: two facings of one product cannot overlap by more than half,
+    /// while a look-alike's votes (a cereal box taken for crackers) scatter by a third of its
+    /// width from frame to frame, and unmerged each sighting would count as another product.
+    pub same_class_fraction: f64,
 }
 
 impl Default for VirtualMapConfig {
     fn default() -> Self {
         Self {
             merge_distance_m: 0.03,
+            same_class_fraction: 0.5,
         }
     }
 }
@@ -112,18 +119,35 @@ impl VirtualMap {
         // A zero score still counts as a sighting, just barely.
         let w = det.score.max(1e-9);
         let r = self.cfg.merge_distance_m;
-        let lo = list.partition_point(|o| o.along_m < det.along_m - r);
+        let top = &labels[0].upc;
+        let (same_along, same_height) = catalog.product(top).map_or((0.0, 0.0), |p| {
+            (
+                self.cfg.same_class_fraction * p.width_m,
+                self.cfg.same_class_fraction * p.height_m,
+            )
+        });
+        let reach = r.max(same_along);
+        let lo = list.partition_point(|o| o.along_m < det.along_m - reach);
         let near = list[lo..]
             .iter()
             .enumerate()
-            .take_while(|(_, o)| o.along_m <= det.along_m + r)
+            .take_while(|(_, o)| o.along_m <= det.along_m + reach)
+            .filter(|(_, o)| {
+                let (da, dh) = (
+                    (o.along_m - det.along_m).abs(),
+                    (o.height_m - det.height_m).abs(),
+                );
+                libm::hypot(da, dh) <= r
+                    || (o.labels.first().is_some_and(|l| &l.upc == top)
+                        && da <= same_along
+                        && dh <= same_height)
+            })
             .map(|(k, o)| {
                 (
                     lo + k,
                     libm::hypot(o.along_m - det.along_m, o.height_m - det.height_m),
                 )
             })
-            .filter(|&(_, d)| d <= r)
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(k, _)| k);
         let index = match near {
@@ -341,6 +365,39 @@ pub(crate) mod tests {
         // The nearest of two candidates wins.
         assert_eq!(m.add(&det(0, 0.92, 0.5, &[("a", 1.0)], 1.0), &cat), Ok(0));
         assert_eq!(m.objects_on(0)[0].sightings, 2);
+    }
+
+    /// A look-alike's sightings scatter by a third of its width from frame to frame: they are
+    /// one object, while facings of one product side by side stay apart, and so does another
+    /// class that close.
+    #[test]
+    fn sightings_of_one_class_within_half_its_width_are_one_object() {
+        let cat = catalog(&[("a", &["x"], 0.16), ("b", &["x"], 0.16)]);
+        let mut m = VirtualMap::new(sides(1), VirtualMapConfig::default());
+        m.add(&det(0, 1.00, 0.5, &[("a", 1.0)], 1.0), &cat).unwrap();
+        // 6 cm on and 5 cm up: the same facing.
+        assert_eq!(m.add(&det(0, 1.06, 0.55, &[("a", 1.0)], 1.0), &cat), Ok(0));
+        assert_eq!(m.objects_on(0)[0].sightings, 2);
+        // One width on: the next facing.
+        assert_eq!(m.add(&det(0, 1.19, 0.5, &[("a", 1.0)], 1.0), &cat), Ok(1));
+        // Another class 6 cm off the first: a neighbour, not a re-sighting.
+        assert_eq!(m.add(&det(0, 0.97, 0.5, &[("b", 1.0)], 1.0), &cat), Ok(0));
+        // Half a height up (0.1 m) is a shelf's other row.
+        assert_eq!(
+            m.add(&det(0, 1.03, 0.63, &[("a", 1.0)], 1.0), &cat)
+                .map(|_| m.len()),
+            Ok(4)
+        );
+        // Without the rule the first pair stays two objects.
+        let cfg = VirtualMapConfig {
+            same_class_fraction: 0.0,
+            ..VirtualMapConfig::default()
+        };
+        let mut m = VirtualMap::new(sides(1), cfg);
+        m.add(&det(0, 1.00, 0.5, &[("a", 1.0)], 1.0), &cat).unwrap();
+        m.add(&det(0, 1.06, 0.55, &[("a", 1.0)], 1.0), &cat)
+            .unwrap();
+        assert_eq!(m.len(), 2);
     }
 
     #[test]
