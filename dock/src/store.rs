@@ -281,7 +281,7 @@ impl StoreProfile {
         }
         let (catalog, _) = load_catalog(&dir.join("catalog"))?;
         let sides = read_json(&dir.join("sides.json"), "a list of shelf sides")?;
-        let library = Library::load(&dir.join("library.bin"))?;
+        let library = load_or_rebuild_library(&dir)?;
         check_library(&catalog, &library)?;
         Ok(Self {
             name: name.to_string(),
@@ -294,6 +294,34 @@ impl StoreProfile {
 
     pub fn map_yaml(&self) -> PathBuf {
         self.dir.join("map.yaml")
+    }
+}
+
+/// The store's library; one written by an older build (its format version refused) is rebuilt
+/// from the store's own catalog copy and replaced atomically, so an upgraded dock goes on
+/// processing instead of failing every frame. A library given at `store add` with other build
+/// parameters comes back with the defaults.
+fn load_or_rebuild_library(dir: &Path) -> Result<Library, StoreError> {
+    let path = dir.join("library.bin");
+    match Library::load(&path) {
+        Err(vision::library::LibraryError::Version(v)) => {
+            eprintln!(
+                "dock: {} is library format {v}; rebuilding it from the store's catalog",
+                path.display()
+            );
+            let library = Library::from_catalog(
+                &dir.join("catalog").join("catalog.json"),
+                &BuildParams::default(),
+            )?;
+            let tmp = dir.join(format!(
+                ".library.bin.tmp-{}",
+                crate::auth::random_hex(4).map_err(io(dir))?
+            ));
+            library.save(&tmp)?;
+            std::fs::rename(&tmp, &path).map_err(io(&path))?;
+            Ok(library)
+        }
+        other => Ok(other?),
     }
 }
 

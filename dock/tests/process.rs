@@ -161,6 +161,27 @@ fn store_add_refuses_a_library_without_a_catalog_product_and_a_tour_side_without
     assert_eq!(dock::store::list_stores(&conn).unwrap(), vec![info]);
     let e = add_store(&conn, &data, "shop", &source(&map, &plan, &cat, None)).unwrap_err();
     assert!(matches!(e, StoreError::Exists(_)), "{e}");
+
+    // A library an older build wrote (format version 2) is rebuilt from the store's catalog
+    // on load; a damaged one is an error, not rebuilt over.
+    let lib_path = profile.dir.join("library.bin");
+    let mut old = std::fs::read(&lib_path).unwrap();
+    old[8..12].copy_from_slice(&2u32.to_le_bytes());
+    std::fs::write(&lib_path, &old).unwrap();
+    let rebuilt = dock::store::StoreProfile::load(&data, "shop").unwrap();
+    assert_eq!(rebuilt.library, profile.library);
+    assert_eq!(
+        std::fs::read(&lib_path).unwrap(),
+        profile.library.to_bytes(),
+        "the file is replaced"
+    );
+    std::fs::write(&lib_path, {
+        let mut cut = profile.library.to_bytes();
+        cut.truncate(cut.len() / 2);
+        cut
+    })
+    .unwrap();
+    assert!(dock::store::StoreProfile::load(&data, "shop").is_err());
 }
 
 fn header(run: &str, store: &str) -> Header {

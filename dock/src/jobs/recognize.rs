@@ -10,7 +10,7 @@ use rusqlite::{Connection, OptionalExtension, Transaction};
 use semantic::{project_detection, ImageDetection, ProjectionConfig, ScanView, SoftLabel};
 use serde::{Deserialize, Serialize};
 use shared::geometry::Pose2;
-use vision::recognize::{recognize_frame, Params};
+use vision::recognize::{recognize_colour_frame, Params};
 
 use super::{JobContext, JobHandler, ResultWriter};
 use crate::db::DbError;
@@ -125,7 +125,7 @@ impl Recognizer {
         let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
         let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Jpeg)
             .map_err(|e| format!("frame {frame_id}: corrupt JPEG {}: {e}", f.path))?
-            .to_luma8();
+            .to_rgb8();
         let k = &cal.camera.intrinsics;
         if img.dimensions() != (k.width, k.height) {
             return Err(format!(
@@ -137,7 +137,7 @@ impl Recognizer {
                 k.height
             ));
         }
-        let candidates = recognize_frame(&profile.library, &img, &self.params)
+        let candidates = recognize_colour_frame(&profile.library, &img, &self.params)
             .map_err(|e| format!("frame {frame_id}: recognition: {e}"))?;
         let ranges: Vec<f32> = f
             .scan

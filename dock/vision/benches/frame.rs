@@ -188,6 +188,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                             vec![TemplateImage {
                                 image: t.clone(),
                                 mask: None,
+                                colour: None,
                             }],
                         )
                     })

@@ -1,15 +1,18 @@
 //! Top-1 accuracy on the Grocery Store photos (../shared/data/shelves/grocerystore, SOURCE.md):
 //! library from the 31 Packages iconic images (department = coarse class), every Packages photo
-//! classified by (a) the highest heatmap peak (voting) and (b) plain image-level NBNN (least
-//! summed distance), fine and coarse, with exact matching and the approximate (IVF) matcher
+//! classified by (a) the highest heatmap peak (voting), (b) plain image-level NBNN (least
+//! summed distance) and (c) that peak's soft label weighed by colour, fine and coarse, with exact matching and the approximate (IVF) matcher
 //! side by side on the same descriptors. Env: GROCERY_EVERY (photo stride), GROCERY_MAX_PER,
 //! GROCERY_BINS (frame bin sizes, comma-separated), GROCERY_SIGMA, GROCERY_TOPK,
-//! GROCERY_MATCHER (the approximate matcher, default `ivf`).
+//! GROCERY_MATCHER (the approximate matcher, default `ivf`), GROCERY_COLOUR_SIGMA (colour's σ).
 
 use std::path::Path;
 use std::time::Instant;
 use vision::library::{BuildParams, Library};
-use vision::recognize::{describe, image_level, match_descriptors, votes, Matcher, Params};
+use vision::recognize::{
+    describe, image_level, match_descriptors, votes, weigh_by_colour, Matcher, Params,
+    DEFAULT_COLOUR_SIGMA,
+};
 use vision::vote::candidates;
 
 fn env<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -50,7 +53,8 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let list = std::fs::read_to_string(data.join("train_subset.txt"))?;
     let matchers = [Matcher::Exact, approx];
     // Per matcher: vote fine/coarse, NBNN fine/coarse hits, NN seconds, voting seconds.
-    let mut hits = [[0usize; 4]; 2];
+    // Per matcher: vote fine/coarse, NBNN fine/coarse, vote with colour fine/coarse hits.
+    let mut hits = [[0usize; 6]; 2];
     let mut secs = [[0.0f64; 2]; 2];
     let mut same_vote = 0usize;
     let mut n = 0usize;
@@ -66,7 +70,8 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         let (Some(coarse), Some(fine)) = (parts.get(2), parts.get(3)) else {
             continue;
         };
-        let img = image::open(data.join(rel))?.to_luma8();
+        let colour = image::open(data.join(rel))?.to_rgb8();
+        let img = image::imageops::grayscale(&colour);
         let t0 = Instant::now();
         let (q, kps) = describe(&img, params.step, &params.bin_sizes)?;
         sift += t0.elapsed().as_secs_f64();
@@ -78,7 +83,7 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
             let top = match_descriptors(&lib, &q, params.top_k, matcher)?;
             let t2 = Instant::now();
             let v = votes(&lib, &top, &kps);
-            let c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
+            let mut c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
                 sizes[c as usize]
             })?;
             secs[m][0] += (t2 - t1).as_secs_f64();
@@ -88,13 +93,24 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                 .and_then(|c| c.labels.first())
                 .map(|l| l.0 as usize);
             votes_of[m] = by_vote;
+            let first = c.len().min(1);
+            weigh_by_colour(
+                &lib,
+                &colour,
+                &mut c[..first],
+                env("GROCERY_COLOUR_SIGMA", DEFAULT_COLOUR_SIGMA),
+            );
+            let by_colour = c
+                .first()
+                .and_then(|c| c.labels.first())
+                .map(|l| l.0 as usize);
             let by_nbnn = top
                 .class_sums
                 .iter()
                 .enumerate()
                 .min_by(|a, b| a.1.total_cmp(b.1))
                 .map(|(i, _)| i);
-            for (g, guess) in [by_vote, by_nbnn].into_iter().enumerate() {
+            for (g, guess) in [by_vote, by_nbnn, by_colour].into_iter().enumerate() {
                 if let Some(p) = guess.map(|g| &lib.products[g]) {
                     hits[m][2 * g] += usize::from(p.name == *fine);
                     hits[m][2 * g + 1] +=
@@ -116,13 +132,15 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     );
     for (m, matcher) in matchers.iter().enumerate() {
         println!(
-            "{matcher:<7} NN {:.3} s, voting {:.3} s per photo; voting (highest peak) top-1 fine {:.1} %, coarse {:.1} %; plain NBNN top-1 fine {:.1} %, coarse {:.1} %",
+            "{matcher:<7} NN {:.3} s, voting {:.3} s per photo; voting (highest peak) top-1 fine {:.1} %, coarse {:.1} %; plain NBNN top-1 fine {:.1} %, coarse {:.1} %; voting with colour top-1 fine {:.1} %, coarse {:.1} %",
             per(secs[m][0]),
             per(secs[m][1]),
             pct(hits[m][0]),
             pct(hits[m][1]),
             pct(hits[m][2]),
-            pct(hits[m][3])
+            pct(hits[m][3]),
+            pct(hits[m][4]),
+            pct(hits[m][5])
         );
     }
     println!(

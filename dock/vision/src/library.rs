@@ -9,17 +9,20 @@
 //! magic "VISNLIB\0" | version u32 | dim u32 | products u32 | templates u32 | descriptors u32
 //! products:  upc str | name str | has_size u8 | width,height,depth f32 | n u32 | n × department str
 //! templates: product u32 | width u32 | height u32
+//! colours:   per template: has u8 | (r, g, cover) f32 × 3·CELLS when has = 1
 //! arrays:    template u32 × d | x f32 × d | y f32 × d | scale f32 × d | descriptor f32 × d·dim
 //! ivf:       lists u32 | centroid f32 × lists·dim | list u32 × d
 //! (str = byte length u32 + UTF-8)
 //! ```
-//! Version 2 added the inverted file (its k-means is too slow to redo at every load); version 1
-//! files are refused with a request to rebuild.
+//! Version 2 added the inverted file (its k-means is too slow to redo at every load), version 3
+//! each template's colour layout ([`crate::colour`]); older files are refused with a request to
+//! rebuild.
 
+use crate::colour::{ColourLayout, CELLS};
 use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView};
 use crate::ivf::Ivf;
 use crate::nbnn::{ClassIndex, NnError};
-use image::GrayImage;
+use image::{DynamicImage, GrayImage, RgbImage};
 use rand::seq::index::sample;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -27,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"VISNLIB\0";
 /// Bumped whenever the layout changes.
-pub const LIBRARY_VERSION: u32 = 2;
+pub const LIBRARY_VERSION: u32 = 3;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LibraryError {
@@ -96,6 +99,19 @@ pub struct LibraryTemplate {
 pub struct TemplateImage {
     pub image: GrayImage,
     pub mask: Option<GrayImage>,
+    /// The same image in colour, for its colour layout; `None` for grey templates.
+    pub colour: Option<RgbImage>,
+}
+
+impl TemplateImage {
+    /// A template from a decoded image: its luminance to describe, its colours to lay out.
+    pub fn from_image(image: &DynamicImage, mask: Option<GrayImage>) -> Self {
+        Self {
+            image: image.to_luma8(),
+            mask,
+            colour: Some(image.to_rgb8()),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -136,6 +152,8 @@ pub struct Library {
     pub x: Vec<f32>,
     pub y: Vec<f32>,
     pub scale: Vec<f32>,
+    /// Per template: its colour layout, when it was built from a colour image.
+    pub colour: Vec<Option<ColourLayout>>,
     index: ClassIndex,
     ivf: Ivf,
 }
@@ -168,6 +186,7 @@ impl PartialEq for Library {
             && self.x == o.x
             && self.y == o.y
             && self.scale == o.scale
+            && self.colour == o.colour
             && self.ivf.centroids() == o.ivf.centroids()
             && self.ivf.list_of() == o.ivf.list_of()
     }
@@ -183,6 +202,8 @@ pub struct Parts {
     pub x: Vec<f32>,
     pub y: Vec<f32>,
     pub scale: Vec<f32>,
+    /// One per template (or empty: no colour for any).
+    pub colour: Vec<Option<ColourLayout>>,
 }
 
 impl Library {
@@ -201,6 +222,11 @@ impl Library {
             || Some(p.descriptors.len()) != n.checked_mul(p.dim)
         {
             return Err(LibraryError::Corrupt("descriptor arrays differ in length"));
+        }
+        if !p.colour.is_empty() && p.colour.len() != p.templates.len() {
+            return Err(LibraryError::Corrupt(
+                "colour layouts and templates differ in number",
+            ));
         }
         if p.templates
             .iter()
@@ -221,6 +247,11 @@ impl Library {
             .collect();
         let index = ClassIndex::new(p.dim, &p.descriptors, &labels, p.products.len())?;
         let nc = p.products.len();
+        let colour = if p.colour.is_empty() {
+            vec![None; p.templates.len()]
+        } else {
+            p.colour
+        };
         let ivf = match ivf {
             IvfSource::Train { lists, seed } => {
                 let lists = if lists == 0 { auto_lists(n) } else { lists };
@@ -239,6 +270,7 @@ impl Library {
             x: p.x,
             y: p.y,
             scale: p.scale,
+            colour,
             index,
             ivf,
         })
@@ -304,6 +336,7 @@ impl Library {
             data: Vec<f32>,
         }
         let mut templates = Vec::new();
+        let mut colour = Vec::new();
         let mut raw: Vec<Vec<Raw>> = Vec::new();
         let mut infos = Vec::new();
         for (pi, (product, images)) in products.into_iter().enumerate() {
@@ -315,6 +348,13 @@ impl Library {
                     width: t.image.width(),
                     height: t.image.height(),
                 });
+                colour.push(t.colour.as_ref().map(|c| {
+                    ColourLayout::of(
+                        c,
+                        [0.0, 0.0, c.width() as f32, c.height() as f32],
+                        t.mask.as_ref(),
+                    )
+                }));
                 let pixels = luma_to_f32(&t.image);
                 let view =
                     ImageView::new(t.image.width() as usize, t.image.height() as usize, &pixels)?;
@@ -366,6 +406,7 @@ impl Library {
             x: Vec::new(),
             y: Vec::new(),
             scale: Vec::new(),
+            colour,
         };
         for (pi, list) in raw.iter().enumerate() {
             let mut rng = ChaCha8Rng::seed_from_u64(
@@ -398,12 +439,12 @@ impl Library {
         for p in &catalog.products {
             let mut images = Vec::new();
             for t in &p.templates {
-                let image = load_gray(&dir.join(&t.image))?;
+                let image = load_image(&dir.join(&t.image))?;
                 let mask = match &t.mask {
                     Some(m) => {
                         let mp = dir.join(m);
                         let mask = load_gray(&mp)?;
-                        if mask.dimensions() != image.dimensions() {
+                        if mask.dimensions() != (image.width(), image.height()) {
                             return Err(LibraryError::MaskSize {
                                 path: mp,
                                 w: image.width(),
@@ -416,7 +457,7 @@ impl Library {
                     }
                     None => None,
                 };
-                images.push(TemplateImage { image, mask });
+                images.push(TemplateImage::from_image(&image, mask));
             }
             products.push((
                 LibraryProduct {
@@ -441,10 +482,7 @@ impl Library {
                 let mut images = Vec::new();
                 for f in sorted_entries(&prod)? {
                     if f.is_file() && is_image(&f) {
-                        images.push(TemplateImage {
-                            image: load_gray(&f)?,
-                            mask: None,
-                        });
+                        images.push(TemplateImage::from_image(&load_image(&f)?, None));
                     }
                 }
                 if images.is_empty() {
@@ -510,6 +548,14 @@ impl Library {
         for t in &self.templates {
             for v in [t.product, t.width, t.height] {
                 out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        for c in &self.colour {
+            out.push(u8::from(c.is_some()));
+            if let Some(c) = c {
+                for v in c.to_f32s() {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
             }
         }
         for v in &self.template_of {
@@ -582,6 +628,17 @@ impl Library {
             }
             templates.push(t);
         }
+        let mut colour = Vec::with_capacity(templates.len());
+        for _ in 0..nt {
+            colour.push(match r.take(1)?[0] {
+                0 => None,
+                1 => Some(
+                    ColourLayout::from_f32s(&r.f32s(3 * CELLS)?)
+                        .ok_or(LibraryError::Corrupt("colour layout out of range"))?,
+                ),
+                _ => return Err(LibraryError::Corrupt("bad colour flag")),
+            });
+        }
         // The arrays, the list count and the list of each descriptor; the centroids follow.
         let want = nd
             .checked_mul(20 + 4 * dim)
@@ -621,6 +678,7 @@ impl Library {
             x,
             y,
             scale,
+            colour,
         };
         Self::assemble(parts, IvfSource::Stored { centroids, list_of })
     }
@@ -691,12 +749,14 @@ impl<'a> Reader<'a> {
 }
 
 fn load_gray(path: &Path) -> Result<GrayImage, LibraryError> {
-    image::open(path)
-        .map(|i| i.to_luma8())
-        .map_err(|source| LibraryError::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+    load_image(path).map(|i| i.to_luma8())
+}
+
+fn load_image(path: &Path) -> Result<DynamicImage, LibraryError> {
+    image::open(path).map_err(|source| LibraryError::Image {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 fn is_image(path: &Path) -> bool {
@@ -771,6 +831,7 @@ pub(crate) mod tests {
                 vec![TemplateImage {
                     image: texture(60, 80, 1),
                     mask: None,
+                    colour: None,
                 }],
             ),
             (
@@ -778,6 +839,7 @@ pub(crate) mod tests {
                 vec![TemplateImage {
                     image: texture(90, 70, 2),
                     mask: None,
+                    colour: None,
                 }],
             ),
         ];
@@ -812,6 +874,7 @@ pub(crate) mod tests {
                 vec![TemplateImage {
                     image: img,
                     mask: Some(mask),
+                    colour: None,
                 }],
             )],
             &p,
@@ -828,6 +891,7 @@ pub(crate) mod tests {
             vec![TemplateImage {
                 image: texture(50, 50, 4),
                 mask: None,
+                colour: None,
             }],
         )];
         let bytes = Library::from_images(products, &BuildParams::default())
@@ -883,6 +947,7 @@ pub(crate) mod tests {
             scale: x.clone(),
             template_of,
             x,
+            colour: Vec::new(),
         };
         assert!(Library::from_parts(parts(vec![0, 0], vec![1.0, 2.0])).is_ok());
         assert!(matches!(

@@ -3,11 +3,12 @@
 //! descriptor voting toward their matched templates' centres (local NBNN weights), and the
 //! heatmap peaks as candidates with soft labels.
 
+use crate::colour::ColourLayout;
 use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView, Keypoint};
 use crate::library::Library;
 use crate::nbnn::{NnError, TopK, NO_MATCH};
 use crate::vote::{candidates, Candidate, Vote, VoteError, VoteParams};
-use image::GrayImage;
+use image::{GrayImage, RgbImage};
 use std::str::FromStr;
 
 /// How frame descriptors find their nearest classes.
@@ -76,7 +77,19 @@ pub struct Params {
     /// `vote.epsilon` where that is lower. 0 keeps every peak.
     pub min_peak_ratio: f32,
     pub matcher: Matcher,
+    /// How far (chromaticity RMS over the face's grid) a frame's colours may be from a class's
+    /// template before that class loses most of its probability (weight exp(−d²/2σ²));
+    /// 0 turns colour off. [`DEFAULT_COLOUR_SIGMA`].
+    pub colour_sigma: f32,
 }
+
+/// Measured on the model store's frames (docs/recognition-accuracy.md): where a variant's
+/// colour band is in view, the frame's face is 0.013–0.05 (mean squared chromaticity) from its
+/// siblings' templates and 0.0008–0.003 from its own (blur, JPEG's halved chroma, a box a few
+/// pixels off); σ = 0.05 leaves the right one 0.7–0.9 of its weight and a sibling under 0.07.
+/// The model store's labelling error and the 500-product store's misclassified products were
+/// the same at σ = 0.03 and 0.05 and at 0.05 and 0.1.
+pub const DEFAULT_COLOUR_SIGMA: f32 = 0.05;
 
 /// ε of a frame, in units of the frame's mean vote weight: a heatmap peak below this many mean
 /// votes is not taken for a product. Measured on the model store (docs/recognition-accuracy.md):
@@ -95,6 +108,7 @@ impl Default for Params {
             vote: VoteParams::default(),
             min_peak_ratio: FRAME_MIN_PEAK_RATIO,
             matcher: Matcher::default(),
+            colour_sigma: DEFAULT_COLOUR_SIGMA,
         }
     }
 }
@@ -207,6 +221,59 @@ pub fn recognize_frame(
     })?)
 }
 
+/// Product candidates in a colour frame: [`recognize_frame`] on its luminance, then each
+/// candidate's soft label weighed by how well each class's template colours match the frame
+/// inside the candidate's box ([`Params::colour_sigma`]).
+pub fn recognize_colour_frame(
+    lib: &Library,
+    img: &RgbImage,
+    params: &Params,
+) -> Result<Vec<Candidate>, RecognizeError> {
+    let grey = image::imageops::grayscale(img);
+    let mut found = recognize_frame(lib, &grey, params)?;
+    weigh_by_colour(lib, img, &mut found, params.colour_sigma);
+    Ok(found)
+}
+
+/// Weighs each candidate's soft label by colour ([`Params::colour_sigma`]; 0 leaves them).
+pub fn weigh_by_colour(lib: &Library, img: &RgbImage, found: &mut [Candidate], sigma: f32) {
+    if sigma > 0.0 {
+        let two_var = 2.0 * sigma * sigma;
+        for c in found {
+            weigh_one(lib, img, c, two_var);
+        }
+    }
+}
+
+/// Multiplies each label's probability by exp(−d/2σ²), d the nearest of its class's template
+/// layouts to the frame's inside the box, and renormalises. A class without a layout, or a box
+/// that shares too little of the frame, keeps its probability.
+fn weigh_one(lib: &Library, img: &RgbImage, c: &mut Candidate, two_var: f32) {
+    let rect = [c.x - c.width / 2.0, c.y - c.height / 2.0, c.width, c.height];
+    let seen = ColourLayout::of(img, rect, None);
+    let weighed: Vec<f32> = c
+        .labels
+        .iter()
+        .map(|&(class, prob)| {
+            lib.templates
+                .iter()
+                .zip(&lib.colour)
+                .filter(|(t, _)| t.product == class)
+                .filter_map(|(_, l)| l.as_ref().and_then(|l| seen.distance(l)))
+                .min_by(f32::total_cmp)
+                .map_or(prob, |d| prob * (-d / two_var).exp())
+        })
+        .collect();
+    let total: f32 = weighed.iter().sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return;
+    }
+    for (l, w) in c.labels.iter_mut().zip(weighed) {
+        l.1 = w / total;
+    }
+    c.labels.sort_by(|a, b| b.1.total_cmp(&a.1));
+}
+
 /// Parameters for a photo of one product: its peak wins however weak, so no threshold, and
 /// the product is in the photo, so no peak outside it.
 pub fn image_level(params: &Params) -> Params {
@@ -250,6 +317,7 @@ mod tests {
                         vec![TemplateImage {
                             image: t.clone(),
                             mask: None,
+                            colour: None,
                         }],
                     )
                 })
@@ -295,6 +363,78 @@ mod tests {
             classify_image(&lib, &frame, &exact).unwrap().map(|c| c.0),
             classify_image(&lib, &frame, &approx).unwrap().map(|c| c.0)
         );
+    }
+
+    /// Two variants alike in luminance, apart only in a band's colour: grey recognition cannot
+    /// choose, colour does.
+    #[test]
+    fn colour_tells_apart_variants_grey_cannot() {
+        let grey = texture(60, 90, 51);
+        let tint = |g: &GrayImage, band: [i16; 3]| {
+            RgbImage::from_fn(g.width(), g.height(), |x, y| {
+                let v = i16::from(g.get_pixel(x, y).0[0]);
+                let in_band = (50..65).contains(&y);
+                image::Rgb([0, 1, 2].map(|c| {
+                    let d = if in_band { band[c] } else { 0 };
+                    (v / 4 + 70 + d).clamp(0, 255) as u8
+                }))
+            })
+        };
+        // Red and blue bands of nearly equal luminance (±5 of 255).
+        let variants = [tint(&grey, [120, -30, -30]), tint(&grey, [-30, -10, 120])];
+        let lib = Library::from_images(
+            variants
+                .iter()
+                .enumerate()
+                .map(|(i, c)| {
+                    (
+                        product(i, "d"),
+                        vec![TemplateImage {
+                            image: image::imageops::grayscale(c),
+                            mask: None,
+                            colour: Some(c.clone()),
+                        }],
+                    )
+                })
+                .collect(),
+            &BuildParams::default(),
+        )
+        .unwrap();
+        let mut frame = RgbImage::from_fn(200, 160, |x, y| {
+            let v = texture(200, 160, 77).get_pixel(x, y).0[0];
+            image::Rgb([v, v, v])
+        });
+        for (x, y, p) in variants[1].enumerate_pixels() {
+            frame.put_pixel(70 + x, 35 + y, *p);
+        }
+        let params = Params {
+            bin_sizes: vec![4, 8],
+            matcher: Matcher::Exact,
+            ..Params::default()
+        };
+        let at_paste = |c: &[Candidate]| {
+            c.iter()
+                .find(|c| (c.x - 100.0).hypot(c.y - 80.0) < 12.0)
+                .cloned()
+                .unwrap_or_else(|| panic!("nothing at the paste: {c:?}"))
+        };
+        let plain = at_paste(
+            &recognize_colour_frame(
+                &lib,
+                &frame,
+                &Params {
+                    colour_sigma: 0.0,
+                    ..params.clone()
+                },
+            )
+            .unwrap(),
+        );
+        let p1 = |c: &Candidate| c.labels.iter().find(|l| l.0 == 1).map_or(0.0, |l| l.1);
+        assert!(p1(&plain) < 0.7, "grey alone is unsure: {plain:?}");
+        let coloured = at_paste(&recognize_colour_frame(&lib, &frame, &params).unwrap());
+        assert_eq!(coloured.labels[0].0, 1, "{coloured:?}");
+        assert!(p1(&coloured) > 0.9, "{coloured:?}");
+        assert!((coloured.labels.iter().map(|l| l.1).sum::<f32>() - 1.0).abs() < 1e-5);
     }
 
     #[test]
