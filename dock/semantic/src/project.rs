@@ -32,8 +32,14 @@ pub struct ScanView<'a> {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProjectionConfig {
-    /// Beams either side of the ray's bearing that the face is fitted to.
+    /// Beams either side of the ray's bearing that the face's depth is first read from.
     pub beam_half_window: usize,
+    /// Half the stretch of face (metres, at that depth) its direction is fitted to. The
+    /// laser's 0.25° beams are 2.6 mm apart at the tour's 0.6 m, and its range noise is
+    /// centimetres: fitted over the first nine beams, the face's direction was a noise blob's,
+    /// often across the face, and the ray then met it behind the camera (18 % of all
+    /// detections on the model store were lost so).
+    pub face_half_width_m: f64,
     /// Beams farther than this from the window's median range are not the face (a price tag,
     /// a gap between products).
     pub outlier_m: f64,
@@ -45,6 +51,7 @@ impl Default for ProjectionConfig {
     fn default() -> Self {
         Self {
             beam_half_window: 4,
+            face_half_width_m: 0.1,
             outlier_m: 0.05,
             max_side_distance_m: 0.25,
         }
@@ -142,6 +149,7 @@ pub fn project_detection(
     let mut hit = o2 + d2.normalized();
     let mut t = 0.0;
     let laser_inv = laser.inverse();
+    let mut off_face = f64::INFINITY;
     for _ in 0..4 {
         let q = laser_inv.transform_point(hit);
         let bearing = libm::atan2(q.y, q.x);
@@ -159,9 +167,17 @@ pub fn project_detection(
         let next = o2 + d2 * t;
         let moved = next.dist(hit);
         hit = next;
+        off_face = hit.dist(face);
         if moved < 1e-4 {
             break;
         }
+    }
+
+    // The ray must meet the face near the stretch the laser saw: a fit across the face (noise,
+    // or the laser and the camera seeing a corner from different places) puts it far along
+    // the fitted line.
+    if off_face > cfg.face_half_width_m + CORNER_SLACK_M {
+        return Err(ProjectError::RayMissesFace);
     }
     let z = origin[2] + dir[2] * t;
     let p = robot.transform_point(hit);
@@ -256,28 +272,44 @@ fn fit_face(
         return Err(no_depth);
     }
     let centre = idx as usize;
-    let lo = centre.saturating_sub(cfg.beam_half_window);
-    let hi = (centre + cfg.beam_half_window + 1).min(scan.ranges.len());
     let valid = |r: f32| r.is_finite() && r > 0.0 && f64::from(r) < scan.range_max_m;
-    let mut beams: Vec<(f64, f64)> = (lo..hi)
-        .filter(|&i| valid(scan.ranges[i]))
-        .map(|i| {
-            (
-                f64::from(scan.ranges[i]),
-                scan.angle_min_rad + i as f64 * scan.angle_increment_rad,
-            )
-        })
-        .collect();
+    let window = |half: usize| -> Vec<(f64, f64)> {
+        let lo = centre.saturating_sub(half);
+        let hi = (centre + half + 1).min(scan.ranges.len());
+        (lo..hi)
+            .filter(|&i| valid(scan.ranges[i]))
+            .map(|i| {
+                (
+                    f64::from(scan.ranges[i]),
+                    scan.angle_min_rad + i as f64 * scan.angle_increment_rad,
+                )
+            })
+            .collect()
+    };
+    let median = |beams: &[(f64, f64)]| {
+        let mut rs: Vec<f64> = beams.iter().map(|b| b.0).collect();
+        rs.sort_by(f64::total_cmp);
+        rs[rs.len() / 2]
+    };
+    let near = window(cfg.beam_half_window);
+    if near.len() < 2 {
+        return Err(no_depth);
+    }
+    // The depth from the beams at the bearing; the direction from a stretch of face around it.
+    let depth = median(&near);
+    let half =
+        libm::ceil(libm::atan2(cfg.face_half_width_m, depth) / scan.angle_increment_rad.abs());
+    let half = if half.is_finite() { half as usize } else { 0 };
+    let mut beams = window(half.max(cfg.beam_half_window));
+    beams.retain(|b| (b.0 - depth).abs() <= cfg.outlier_m);
     if beams.len() < 2 {
         return Err(no_depth);
     }
-    let mut rs: Vec<f64> = beams.iter().map(|b| b.0).collect();
-    rs.sort_by(f64::total_cmp);
-    let median = rs[rs.len() / 2];
-    beams.retain(|b| (b.0 - median).abs() <= cfg.outlier_m);
-    if beams.len() < 2 {
-        return Err(no_depth);
-    }
+    Ok(fit_line(&beams))
+}
+
+/// Total least squares through the beams' points (range, bearing): centre and normal.
+fn fit_line(beams: &[(f64, f64)]) -> (Point2, Point2) {
     let pts: Vec<Point2> = beams
         .iter()
         .map(|&(r, a)| {
@@ -297,8 +329,7 @@ fn fit_face(
     // Principal axis of the scatter is the face's direction; its normal is the face normal.
     let angle = 0.5 * libm::atan2(2.0 * sxy, sxx - syy);
     let (s, c) = libm::sincos(angle);
-    let normal = Point2::new(-s, c);
-    Ok((mean, normal))
+    (mean, Point2::new(-s, c))
 }
 
 #[cfg(test)]
@@ -386,6 +417,84 @@ mod tests {
         let camera = Point2::new(10.6, -0.1);
         let ray = (p - camera).normalized();
         assert_eq!(nearest_face(p, camera, ray, &sides).map(|b| b.0), Some(0));
+    }
+
+    /// The UTM-30LX's 0.25° beams and 1 cm (σ) range noise, at the tour's 0.6 m: over nine
+    /// beams (2.4 cm of face) the noise is as wide as the face is long and their direction is
+    /// anyone's; fitted over ±10 cm every detection is placed.
+    #[test]
+    fn the_face_is_fitted_over_a_stretch_wide_enough_for_the_lasers_noise() {
+        let camera = CameraCalibration {
+            intrinsics: Intrinsics::from_hfov(640, 480, 1.0),
+            mount: Mount::PAPER,
+        };
+        let laser = Pose2::new(0.2, 0.0, 0.0);
+        let robot = Pose2::new(4.0, 0.6, 0.0);
+        let origin = robot.compose(laser);
+        let n = 1081;
+        let inc = (270.0f64).to_radians() / (n - 1) as f64;
+        let min = -(135.0f64).to_radians();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let ranges: Vec<f32> = (0..n)
+            .map(|i| {
+                let a = origin.theta + min + i as f64 * inc;
+                let dy = libm::sin(a);
+                if dy > -1e-6 {
+                    return f32::NAN;
+                }
+                let t = -origin.y / dy;
+                // Uniform with σ = 1 cm.
+                (t + 0.01 * 3f64.sqrt() * (2.0 * uniform() - 1.0)) as f32
+            })
+            .collect();
+        let view = ScanView {
+            angle_min_rad: min,
+            angle_increment_rad: inc,
+            range_max_m: 30.0,
+            ranges: &ranges,
+        };
+        let placed = |cfg: &ProjectionConfig| {
+            let mut ok = 0;
+            for k in 0..40 {
+                let truth = [3.6 + 0.02 * k as f64, 0.0, 0.45];
+                let base = robot
+                    .inverse()
+                    .transform_point(Point2::new(truth[0], truth[1]));
+                let cam = camera.mount.to_camera([base.x, base.y, truth[2]]);
+                let Some(px) = camera.intrinsics.project(cam) else {
+                    continue;
+                };
+                let det = ImageDetection {
+                    u: px[0],
+                    v: px[1],
+                    labels: labels(),
+                    score: 2.0,
+                };
+                if let Ok(p) = project_detection(&det, &camera, laser, &view, robot, &[side()], cfg)
+                {
+                    assert!(
+                        (p.along_m - (10.0 - truth[0])).abs() < 0.03,
+                        "{truth:?}: {p:?}"
+                    );
+                    ok += 1;
+                }
+            }
+            ok
+        };
+        assert_eq!(placed(&ProjectionConfig::default()), 40);
+        let narrow = ProjectionConfig {
+            face_half_width_m: 0.0,
+            ..ProjectionConfig::default()
+        };
+        // Nine beams: a fit across the face puts the point far along it, which is refused
+        // (unrefused, one lands 20 cm deep in the shelf).
+        assert!(placed(&narrow) < 36, "nine beams lose some to noise");
     }
 
     #[test]
