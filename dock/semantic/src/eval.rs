@@ -70,20 +70,6 @@ fn facing_span(f: &Facing) -> (f64, f64) {
 pub fn evaluate(map: &SemanticMap, truth: &Stocking) -> Result<Evaluation, EvalError> {
     let mut true_len: BTreeMap<String, f64> = BTreeMap::new();
     let mut wrong_len: BTreeMap<String, f64> = BTreeMap::new();
-    for side in &truth.sides {
-        let predicted: Vec<&DepartmentSection> = map
-            .sections
-            .iter()
-            .filter(|s| s.shelf == side.shelf && s.side == side.side)
-            .collect();
-        compare_side(side, &predicted, &mut true_len, &mut wrong_len);
-    }
-    let total: f64 = true_len.values().sum();
-    if total <= 0.0 {
-        return Err(EvalError::NoTruth);
-    }
-    let wrong: f64 = wrong_len.values().sum();
-
     let mut sections = SectionErrors::default();
     for side in &truth.sides {
         let predicted: Vec<&DepartmentSection> = map
@@ -91,8 +77,14 @@ pub fn evaluate(map: &SemanticMap, truth: &Stocking) -> Result<Evaluation, EvalE
             .iter()
             .filter(|s| s.shelf == side.shelf && s.side == side.side)
             .collect();
+        compare_side(side, &predicted, &mut true_len, &mut wrong_len);
         sections.add_side(side, &predicted);
     }
+    let total: f64 = true_len.values().sum();
+    if total <= 0.0 {
+        return Err(EvalError::NoTruth);
+    }
+    let wrong: f64 = wrong_len.values().sum();
 
     let mut measured: BTreeMap<String, f64> = BTreeMap::new();
     for s in &map.sections {
