@@ -36,6 +36,11 @@ pub struct VoteParams {
     /// across and of its height up and down is the same facing (two facings of one product
     /// cannot overlap), so it is dropped rather than becoming a candidate of its own.
     pub same_product_fraction: f32,
+    /// A peak of another product whose box lies at least this fraction inside a stronger
+    /// candidate's box is dropped: products on a shelf do not overlap, so it is a part of the
+    /// stronger one's package matching some other template (on the 500-product store every
+    /// such peak was wrong). 1 or more keeps them all.
+    pub covered_fraction: f32,
     /// How far the heatmaps reach past the frame's edges, as a fraction of its width
     /// (horizontally) and height (vertically). A product the frame cuts, like a tall box on
     /// the bottom shelf, votes for a centre outside the frame; without the margin the
@@ -53,6 +58,7 @@ impl Default for VoteParams {
             peaks_per_class: 16,
             nms_fraction: 0.5,
             same_product_fraction: 0.75,
+            covered_fraction: 0.5,
             margin: 0.25,
         }
     }
@@ -84,6 +90,8 @@ pub enum VoteError {
     EmptyFrame(u32, u32),
     #[error("heatmap margin {0} must be a finite fraction of the frame in 0..=1")]
     Margin(f32),
+    #[error("covered fraction {0} must be positive (1 or more keeps every peak)")]
+    Covered(f32),
 }
 
 /// A per-class grid of vote mass.
@@ -224,6 +232,9 @@ where
     if !(params.margin.is_finite() && (0.0..=1.0).contains(&params.margin)) {
         return Err(VoteError::Margin(params.margin));
     }
+    if params.covered_fraction.is_nan() || params.covered_fraction <= 0.0 {
+        return Err(VoteError::Covered(params.covered_fraction));
+    }
     // Grid origin in frame pixels: the margin's worth of cells before the frame's corner.
     let mx = (frame.0 as f32 * params.margin / params.cell).ceil() * params.cell;
     let my = (frame.1 as f32 * params.margin / params.cell).ceil() * params.cell;
@@ -292,6 +303,13 @@ where
         let p = &peaks[i];
         let (tw, th) = template_size(p.class);
         let (width, height) = (tw * p.scale, th * p.scale);
+        if out
+            .iter()
+            .any(|c| covered(c, p.x, p.y, width, height) >= params.covered_fraction)
+        {
+            used[i] = true;
+            continue;
+        }
         let radius = params.nms_fraction * width.min(height);
         let mut labels: Vec<(u32, f32)> = Vec::new();
         for (j, q) in peaks.iter().enumerate().skip(i) {
@@ -319,6 +337,19 @@ where
         });
     }
     Ok(out)
+}
+
+/// The fraction of the box centred at (x, y) that lies inside candidate `c`'s box.
+fn covered(c: &Candidate, x: f32, y: f32, width: f32, height: f32) -> f32 {
+    let span = |a: f32, wa: f32, b: f32, wb: f32| {
+        ((a + wa / 2.0).min(b + wb / 2.0) - (a - wa / 2.0).max(b - wb / 2.0)).max(0.0)
+    };
+    let area = width * height;
+    if area > 0.0 {
+        span(x, width, c.x, c.width) * span(y, height, c.y, c.height) / area
+    } else {
+        0.0
+    }
 }
 
 #[cfg(test)]
@@ -448,6 +479,60 @@ mod tests {
             (xs[0] - 100.0).abs() <= 5.0 && (xs[1] - 180.0).abs() <= 5.0,
             "{xs:?}"
         );
+    }
+
+    #[test]
+    fn a_weaker_product_inside_a_stronger_ones_box_is_dropped() {
+        // Class 0 (200 × 240 px) strongly at (200, 150); class 1 (80 × 120 px) weakly at
+        // (240, 190), its box two thirds inside class 0's but its centre beyond class 0's
+        // suppression radius; class 2 weakly beside class 0's box, overlapping it a little.
+        let cluster = |class: u32, x: f32, y: f32, n: usize| {
+            (0..n).map(move |i| Vote {
+                class,
+                x: x + (i % 3) as f32 - 1.0,
+                y: y + (i % 2) as f32,
+                weight: 1.0,
+                scale: 1.0,
+            })
+        };
+        let votes: Vec<Vote> = cluster(0, 200.0, 150.0, 60)
+            .chain(cluster(1, 280.0, 230.0, 15))
+            .chain(cluster(2, 330.0, 150.0, 15))
+            .collect();
+        let size = |c: u32| {
+            if c == 0 {
+                (200.0, 240.0)
+            } else {
+                (80.0, 120.0)
+            }
+        };
+        let params = VoteParams {
+            nms_fraction: 0.2,
+            ..VoteParams::default()
+        };
+        let found = |p: &VoteParams| {
+            let mut c: Vec<u32> = candidates(&votes, (400, 300), p, size)
+                .unwrap()
+                .iter()
+                .map(|c| c.labels[0].0)
+                .collect();
+            c.sort_unstable();
+            c
+        };
+        assert_eq!(found(&params), vec![0, 2]);
+        let keep_all = VoteParams {
+            covered_fraction: 1.01,
+            ..params.clone()
+        };
+        assert_eq!(found(&keep_all), vec![0, 1, 2]);
+        let bad = VoteParams {
+            covered_fraction: f32::NAN,
+            ..params
+        };
+        assert!(matches!(
+            candidates(&votes, (400, 300), &bad, size),
+            Err(VoteError::Covered(f)) if f.is_nan()
+        ));
     }
 
     #[test]
