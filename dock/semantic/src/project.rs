@@ -45,6 +45,12 @@ pub struct ProjectionConfig {
     pub outlier_m: f64,
     /// A point farther than this from every shelf side is not a product on a shelf.
     pub max_side_distance_m: f64,
+    /// A product the camera ray meets farther than this from its side's normal is refused:
+    /// the templates are its front, foreshortened there by cos 45° ≈ 0.7 and more. Such
+    /// views happen only while the robot turns (the frame's edge is 32.5° off its axis), and
+    /// on the model and 500-product stores' drives 25–50 % of the detections placed from
+    /// them were of another department, against 1–3 % nearer square.
+    pub max_off_normal_deg: f64,
 }
 
 impl Default for ProjectionConfig {
@@ -54,6 +60,7 @@ impl Default for ProjectionConfig {
             face_half_width_m: 0.1,
             outlier_m: 0.05,
             max_side_distance_m: 0.25,
+            max_off_normal_deg: 45.0,
         }
     }
 }
@@ -101,6 +108,8 @@ pub enum ProjectError {
     RayMissesFace,
     #[error("the point is {distance_m:.2} m from the nearest shelf side it could be seen on")]
     NoSide { distance_m: f64 },
+    #[error("the shelf face is seen {off_normal_deg:.0}° off square, too oblique to trust")]
+    Oblique { off_normal_deg: f64 },
 }
 
 /// Places one detection on the shelf side it stands on. `laser` is the scanner's pose on the
@@ -183,17 +192,25 @@ pub fn project_detection(
     let p = robot.transform_point(hit);
     let cam_map = robot.transform_point(o2);
 
-    let best = nearest_face(p, cam_map, laser_rotate(robot, d2.normalized()), sides);
+    let ray = laser_rotate(robot, d2.normalized());
+    let best = nearest_face(p, cam_map, ray, sides);
     match best {
-        Some((i, d)) if d <= cfg.max_side_distance_m => Ok(ProjectedDetection {
-            point: [p.x, p.y, z],
-            side: i,
-            along_m: sides[i].locate(p).0.clamp(0.0, sides[i].length_m()),
-            height_m: z,
-            labels,
-            score: det.score,
-            evidence: None,
-        }),
+        Some((i, d)) if d <= cfg.max_side_distance_m => {
+            let off_normal_deg =
+                libm::acos(ray.dot(sides[i].outward_normal()).abs().min(1.0)).to_degrees();
+            if off_normal_deg > cfg.max_off_normal_deg {
+                return Err(ProjectError::Oblique { off_normal_deg });
+            }
+            Ok(ProjectedDetection {
+                point: [p.x, p.y, z],
+                side: i,
+                along_m: sides[i].locate(p).0.clamp(0.0, sides[i].length_m()),
+                height_m: z,
+                labels,
+                score: det.score,
+                evidence: None,
+            })
+        }
         Some((_, d)) => Err(ProjectError::NoSide { distance_m: d }),
         None => Err(ProjectError::NoSide {
             distance_m: f64::INFINITY,
@@ -541,6 +558,50 @@ mod tests {
                 assert!((p.labels[0].prob - 0.75).abs() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn a_face_seen_more_than_45_degrees_off_square_is_refused() {
+        let camera = CameraCalibration {
+            intrinsics: Intrinsics::from_hfov(640, 480, 1.0),
+            mount: Mount::PAPER,
+        };
+        let laser = Pose2::default();
+        let cfg = ProjectionConfig::default();
+        let det = ImageDetection {
+            u: 320.0,
+            v: 240.0,
+            labels: labels(),
+            score: 1.0,
+        };
+        // The frame's centre looks square at the face when the robot drives along it; the
+        // robot turning by `yaw` turns that ray as far off the face's normal.
+        let run = |yaw: f64, cfg: &ProjectionConfig| {
+            let robot = Pose2::new(3.0, 0.8, yaw);
+            let (ranges, view) = scene(robot, laser, false);
+            let view = ScanView {
+                ranges: &ranges,
+                ..view
+            };
+            project_detection(&det, &camera, laser, &view, robot, &[side()], cfg)
+        };
+        for yaw in [0.0, 0.3, 0.7] {
+            assert!(run(yaw, &cfg).is_ok(), "{yaw}: {:?}", run(yaw, &cfg));
+        }
+        match run(0.9, &cfg) {
+            Err(ProjectError::Oblique { off_normal_deg }) => {
+                assert!(
+                    (off_normal_deg - 0.9f64.to_degrees()).abs() < 0.5,
+                    "{off_normal_deg}"
+                )
+            }
+            other => panic!("{other:?}"),
+        }
+        let lenient = ProjectionConfig {
+            max_off_normal_deg: 60.0,
+            ..cfg
+        };
+        assert!(run(0.9, &lenient).is_ok());
     }
 
     #[test]
