@@ -62,7 +62,9 @@ pub enum BoundaryRule {
     /// a section starts at the section's start, and the room left over, less than one facing,
     /// is at its end. On the model store a row's last facing ends 5.7 cm before its section
     /// does on average and its first starts 0.4 cm after the section's start, so halfway
-    /// between the neighbours' edges puts boundaries about 3 cm early.
+    /// between the neighbours' edges puts boundaries about 3 cm early. That room is less than
+    /// one facing; a wider gap holds products no frame found (an end cap seen only while
+    /// turning), and what it holds beyond one facing of the last product is split halfway.
     NextStart,
     /// Halfway between the two neighbours' facing edges, for stores stocked otherwise.
     Midway,
@@ -398,15 +400,26 @@ fn boundary(
     corners: &[f64],
     rule: BoundaryRule,
 ) -> f64 {
-    let reach = (before.start..before.end)
-        .map(|k| edges(k).1)
-        .fold(f64::NEG_INFINITY, f64::max);
+    let (reach, facing) =
+        (before.start..before.end)
+            .map(edges)
+            .fold((f64::NEG_INFINITY, 0.0), |(r, w), (s, e)| {
+                if e > r {
+                    (e, e - s)
+                } else {
+                    (r, w)
+                }
+            });
     let start = (after.start..after.end)
         .map(|k| edges(k).0)
         .fold(f64::INFINITY, f64::min);
     let (a, b) = (pos(before.end - 1), pos(after.start));
     let at = match rule {
-        BoundaryRule::NextStart if start >= reach => start,
+        BoundaryRule::NextStart if start >= reach => {
+            // Room beyond the last facing's width is products nobody saw, of either
+            // department: it is split between the two.
+            start - 0.5 * (start - reach - facing).max(0.0)
+        }
         _ => 0.5 * (reach + start),
     };
     let at = at.clamp(a.min(b), a.max(b));
@@ -860,12 +873,12 @@ mod tests {
 
     #[test]
     fn a_boundary_falls_where_the_next_department_starts() {
-        // Stocked left to right: d0's row ends at 0.7 m, 0.12 m short of its section's end;
-        // d3's starts right at 0.82 m. (Objects are 0.1 m wide.)
+        // Stocked left to right: d0's row ends at 0.7 m, 0.08 m short of its section's end
+        // (less than one facing); d3's starts right at 0.78 m. (Objects are 0.1 m wide.)
         let (cat, names) = store();
         let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 1.5)], VirtualMapConfig::default());
         put_row(&mut map, &cat, 0, 0.05, 7, "pd0a");
-        put_row(&mut map, &cat, 0, 0.87, 6, "pd3b");
+        put_row(&mut map, &cat, 0, 0.83, 6, "pd3b");
         let end_of_first = |rule| {
             let cfg = SegmentConfig {
                 boundary: rule,
@@ -876,8 +889,26 @@ mod tests {
             assert_eq!(got, [names[0].as_str(), names[3].as_str()]);
             seg.sections[0].end_m
         };
-        assert!((end_of_first(BoundaryRule::NextStart) - 0.82).abs() < 1e-9);
-        assert!((end_of_first(BoundaryRule::Midway) - 0.76).abs() < 1e-9);
+        assert!((end_of_first(BoundaryRule::NextStart) - 0.78).abs() < 1e-9);
+        assert!((end_of_first(BoundaryRule::Midway) - 0.74).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_gap_wider_than_a_facing_is_split_between_the_departments() {
+        // d0's row ends at 0.5 m, d3's starts at 1.0 m: 0.5 m nobody saw. One facing (0.1 m)
+        // of it is d0's room; the other 0.4 m is split, so the boundary is at 0.8 m.
+        let (cat, names) = store();
+        let mut map = VirtualMap::new(vec![straight(0, 0, 0.0, 2.0)], VirtualMapConfig::default());
+        put_row(&mut map, &cat, 0, 0.05, 5, "pd0a");
+        put_row(&mut map, &cat, 0, 1.05, 6, "pd3b");
+        let seg = segment_map(&map, &cat, &SegmentConfig::default()).unwrap();
+        let got: Vec<&str> = seg.sections.iter().map(|s| s.department.as_str()).collect();
+        assert_eq!(got, [names[0].as_str(), names[3].as_str()]);
+        assert!(
+            (seg.sections[0].end_m - 0.8).abs() < 1e-9,
+            "{:?}",
+            seg.sections
+        );
     }
 
     #[test]
