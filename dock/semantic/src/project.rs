@@ -560,20 +560,26 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_face_seen_more_than_45_degrees_off_square_is_refused() {
+    /// A 640 × 480 camera at the paper's mounting and a detection at its frame's centre.
+    fn frame_centre() -> (CameraCalibration, ImageDetection) {
         let camera = CameraCalibration {
             intrinsics: Intrinsics::from_hfov(640, 480, 1.0),
             mount: Mount::PAPER,
         };
-        let laser = Pose2::default();
-        let cfg = ProjectionConfig::default();
         let det = ImageDetection {
             u: 320.0,
             v: 240.0,
             labels: labels(),
             score: 1.0,
         };
+        (camera, det)
+    }
+
+    #[test]
+    fn a_face_seen_more_than_45_degrees_off_square_is_refused() {
+        let (camera, det) = frame_centre();
+        let laser = Pose2::default();
+        let cfg = ProjectionConfig::default();
         // The frame's centre looks square at the face when the robot drives along it; the
         // robot turning by `yaw` turns that ray as far off the face's normal.
         let run = |yaw: f64, cfg: &ProjectionConfig| {
@@ -606,10 +612,7 @@ mod tests {
 
     #[test]
     fn bad_input_and_faraway_faces_are_errors() {
-        let camera = CameraCalibration {
-            intrinsics: Intrinsics::from_hfov(640, 480, 1.0),
-            mount: Mount::PAPER,
-        };
+        let (camera, det) = frame_centre();
         let laser = Pose2::default();
         let robot = Pose2::new(3.0, 0.8, 0.0);
         let (ranges, view) = scene(robot, laser, false);
@@ -618,12 +621,6 @@ mod tests {
             ..view
         };
         let cfg = ProjectionConfig::default();
-        let det = ImageDetection {
-            u: 320.0,
-            v: 240.0,
-            labels: labels(),
-            score: 1.0,
-        };
         let run = |d: &ImageDetection, sides: &[ShelfSide], v: &ScanView<'_>| {
             project_detection(d, &camera, laser, v, robot, sides, &cfg)
         };
