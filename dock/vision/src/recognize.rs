@@ -99,6 +99,22 @@ pub const DEFAULT_COLOUR_SIGMA: f32 = 0.05;
 /// Libraries barely larger than `top_k` need more (45 against 12 products, 250 mean votes).
 pub const FRAME_MIN_PEAK_RATIO: f32 = 190.0;
 
+/// The frame width [`FRAME_MIN_PEAK_RATIO`] was measured at. A wider frame of the same view
+/// raises the bare shelf's peaks more than the products' (at 1280×1024 they reached 25 mean
+/// votes' worth of the 640×480 ε, and 64 % of the detections scoring 10–15 were of the wrong
+/// department), so ε grows with the square root of the width: on a 1280×1024 model-store drive
+/// 1.41 × gave a 2.88 % labelling error where 1 × gave 7.15 % (docs/recognition-accuracy.md).
+pub const EPSILON_REFERENCE_WIDTH_PX: f32 = 640.0;
+
+/// ε of a frame `width` pixels wide whose votes weigh `mean_weight` on average.
+pub fn frame_epsilon(params: &Params, mean_weight: f32, width: u32) -> f32 {
+    let widen = (width as f32 / EPSILON_REFERENCE_WIDTH_PX).sqrt();
+    params
+        .vote
+        .epsilon
+        .max(params.min_peak_ratio * widen * mean_weight)
+}
+
 impl Default for Params {
     fn default() -> Self {
         Self {
@@ -210,10 +226,7 @@ pub fn recognize_frame(
     let sizes = lib.mean_template_size();
     let mean_weight = v.iter().map(|v| f64::from(v.weight)).sum::<f64>() / v.len().max(1) as f64;
     let vote = VoteParams {
-        epsilon: params
-            .vote
-            .epsilon
-            .max(params.min_peak_ratio * mean_weight as f32),
+        epsilon: frame_epsilon(params, mean_weight as f32, img.width()),
         ..params.vote.clone()
     };
     Ok(candidates(&v, (img.width(), img.height()), &vote, |c| {
@@ -435,6 +448,23 @@ mod tests {
         assert_eq!(coloured.labels[0].0, 1, "{coloured:?}");
         assert!(p1(&coloured) > 0.9, "{coloured:?}");
         assert!((coloured.labels.iter().map(|l| l.1).sum::<f32>() - 1.0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn epsilon_grows_with_the_square_root_of_the_frame_width() {
+        let p = Params::default();
+        let at = |w| frame_epsilon(&p, 0.05, w);
+        assert!((at(640) - FRAME_MIN_PEAK_RATIO * 0.05).abs() < 1e-4);
+        assert!((at(1280) / at(640) - 2f32.sqrt()).abs() < 1e-5);
+        // An absolute ε above the frame's still wins.
+        let floor = Params {
+            vote: VoteParams {
+                epsilon: 100.0,
+                ..VoteParams::default()
+            },
+            ..Params::default()
+        };
+        assert_eq!(frame_epsilon(&floor, 0.05, 1280), 100.0);
     }
 
     #[test]
