@@ -32,12 +32,17 @@ pub struct DetourParams {
 }
 
 impl Default for DetourParams {
+    /// The soft clearance sets the berth round a box: at 0.6 m the path kept 0.75 m from a
+    /// box's centre where 0.42 m is enough, and on aws_small_warehouse_005 (three boxes on a
+    /// 65 m tour) 6 of 20 seeds drove more than 5 % over the plan; at 0.5 m none did (mean
+    /// +3.7 → +2.3 %), with no collision there or on five seeds of the other maps
+    /// (docs/hil-sweep.md).
     fn default() -> Self {
         Self {
             window_m: 8.0,
             resolution_m: 0.05,
             hard_clearance_m: 0.27,
-            soft_clearance_m: 0.6,
+            soft_clearance_m: 0.5,
             penalty: 4.0,
             min_goal_distance_m: 1.0,
             goal_clearance_m: 0.35,
