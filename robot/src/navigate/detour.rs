@@ -35,7 +35,7 @@ impl Default for DetourParams {
     /// The soft clearance sets the berth round a box: at 0.6 m the path kept 0.75 m from a
     /// box's centre where 0.42 m is enough, and on aws_small_warehouse_005 (three boxes on a
     /// 65 m tour) 6 of 20 seeds drove more than 5 % over the plan; at 0.5 m none did (mean
-    /// +3.7 → +2.3 %), with no collision there or on five seeds of the other maps
+    /// +3.7 → +2.3 %), with no collision there or on ten seeds of each other map
     /// (docs/hil-sweep.md).
     fn default() -> Self {
         Self {
