@@ -36,10 +36,10 @@ pub struct VoteParams {
     /// across and of its height up and down is the same facing (two facings of one product
     /// cannot overlap), so it is dropped rather than becoming a candidate of its own.
     pub same_product_fraction: f32,
-    /// A peak of another product whose box lies at least this fraction inside a stronger
+    /// A weaker peak, of any product, whose box lies at least this fraction inside a stronger
     /// candidate's box is dropped: products on a shelf do not overlap, so it is a part of the
-    /// stronger one's package matching some other template (on the 500-product store every
-    /// such peak was wrong). 1 or more keeps them all.
+    /// stronger one's package matching some template (on the 500-product store every such
+    /// peak was wrong). 1 or more keeps them all.
     pub covered_fraction: f32,
     /// How far the heatmaps reach past the frame's edges, as a fraction of its width
     /// (horizontally) and height (vertically). A product the frame cuts, like a tall box on
