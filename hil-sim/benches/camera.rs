@@ -3,6 +3,7 @@
 //! (five rows of facings, a glass span, a box and a person in view) from 0.61 m at 0.5 m/s.
 //!
 //! `cargo bench -p hil-sim --bench camera` (env `CAMERA_FRAMES`, default 30 per size;
+//! `CAMERA_PITCH=-0.26` tilts the camera down that many radians, rendered by azimuth bins;
 //! `CAMERA_SAVE=DIR` writes each size's first frame there as a PNG to look at). Times are the
 //! thread's CPU time (CLOCK_THREAD_CPUTIME_ID), which other processes on a shared machine
 //! disturb far less than wall time; wall time is printed beside them.
@@ -149,6 +150,15 @@ fn main() -> Result<(), Box<dyn Error>> {
         PRODUCTS,
         t.elapsed().as_secs_f64() * 1e3
     );
+    let pitch: f64 = std::env::var("CAMERA_PITCH")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    let calibration = |w, h| {
+        let mut c = calibration(w, h);
+        c.mount.pitch = pitch;
+        c
+    };
     for (w, h) in [(640, 480), (1280, 1024)] {
         let cam = SimCamera::new(
             calibration(w, h),

@@ -187,7 +187,7 @@ fn a_facing_appears_where_the_calibration_projects_it() {
 }
 
 #[test]
-fn a_tilted_camera_renders_per_pixel_where_the_calibration_projects() {
+fn a_tilted_camera_renders_where_the_calibration_projects() {
     let mut calib = calibration(160, 120);
     calib.mount.pitch = 0.15;
     calib.mount.roll = 0.05;

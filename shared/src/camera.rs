@@ -62,7 +62,10 @@ pub struct Mount {
 }
 
 impl Mount {
-    /// The paper's mounting (III-B): 0.46 m above the floor, looking to the robot's right.
+    /// The paper's mounting (III-B): 0.46 m above the floor, looking to the robot's right,
+    /// level (the paper gives no tilt). Tilted down 0.26 rad the frame reaches the bottom board
+    /// and names more bottom-shelf products right, but sees less of each section and labelled
+    /// more shelf wrong (docs/recognition-accuracy.md, "Tilting the camera down").
     pub const PAPER: Self = Self {
         x: 0.0,
         y: -0.15,

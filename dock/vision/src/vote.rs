@@ -38,8 +38,10 @@ pub struct VoteParams {
     pub same_product_fraction: f32,
     /// A weaker peak, of any product, whose box lies at least this fraction inside a stronger
     /// candidate's box is dropped: products on a shelf do not overlap, so it is a part of the
-    /// stronger one's package matching some template (on the 500-product store every such
-    /// peak was wrong). 1 or more keeps them all.
+    /// stronger one's package matching some template. On the 500-product store every peak at
+    /// least 0.3 inside was wrong or unplaced: 20 on a drive with the level camera, 31 with it
+    /// tilted down, none right.
+    /// 1 or more keeps them all.
     pub covered_fraction: f32,
     /// How far the heatmaps reach past the frame's edges, as a fraction of its width
     /// (horizontally) and height (vertically). A product the frame cuts, like a tall box on
@@ -58,7 +60,7 @@ impl Default for VoteParams {
             peaks_per_class: 16,
             nms_fraction: 0.5,
             same_product_fraction: 0.75,
-            covered_fraction: 0.5,
+            covered_fraction: 0.3,
             margin: 0.25,
         }
     }

@@ -5,7 +5,7 @@
 //!
 //! Geometry that varies only along the ground (faces, fixtures, boxes, people) is intersected
 //! once per image column when the camera is upright (no pitch or roll: every column's rays
-//! share one azimuth); a tilted camera intersects it per pixel, exactly but slower.
+//! share one azimuth), and once per quarter pixel of azimuth when it is tilted.
 
 use super::assets::SceneAssets;
 use crate::world::boxes::BoxObstacle;
@@ -149,6 +149,40 @@ struct Column {
     facings: Vec<u32>,
 }
 
+/// Where a pixel finds its column of surfaces.
+enum Columns {
+    /// Upright camera: one column per image column, exact.
+    PerImageColumn(Vec<Column>),
+    /// Tilted camera: columns at fixed steps of azimuth, each pixel using its nearest.
+    ByAzimuth(AzimuthColumns),
+    /// A tilt the binning does not cover (the view nearly straight down or up): per pixel.
+    PerPixel,
+}
+
+/// Columns every `step` radians of azimuth from `first`, measured from the optical axis's
+/// horizontal direction `axis` (unit).
+struct AzimuthColumns {
+    axis: [f64; 2],
+    first: f64,
+    step: f64,
+    columns: Vec<Column>,
+}
+
+impl AzimuthColumns {
+    /// Azimuth of the horizontal direction `d` from the axis, in (−π, π].
+    fn azimuth(axis: [f64; 2], d: [f64; 2]) -> f64 {
+        let cross = axis[0] * d[1] - axis[1] * d[0];
+        let dot = axis[0] * d[0] + axis[1] * d[1];
+        cross.atan2(dot)
+    }
+
+    fn nearest(&self, d: [f64; 2]) -> &Column {
+        let i = ((Self::azimuth(self.axis, d) - self.first) / self.step).round();
+        let last = self.columns.len() - 1;
+        &self.columns[(i.max(0.0) as usize).min(last)]
+    }
+}
+
 impl SimCamera {
     pub fn new(
         calib: CameraCalibration,
@@ -229,8 +263,6 @@ impl SimCamera {
             Arc::from([]),
             Vec::new(),
         );
-        // Camera "down" straight down: the mount has no pitch or roll.
-        let upright = rot[0][1].abs() < 1e-9 && rot[1][1].abs() < 1e-9;
         let ray_map = |u: f64, v: f64| {
             let r = k.ray(u, v);
             [
@@ -239,15 +271,21 @@ impl SimCamera {
                 rot[2][0] * r[0] + rot[2][1] * r[1] + rot[2][2] * r[2],
             ]
         };
-        let columns: Vec<Column> = if upright {
-            (0..w)
-                .map(|x| {
-                    let d = ray_map(x as f64 + 0.5, k.cy);
-                    self.column(&scene, view, [o[0], o[1]], [d[0], d[1]])
-                })
-                .collect()
+        // Camera "down" straight down: the mount has no pitch or roll, and a column's rays share
+        // one azimuth.
+        let upright = rot[0][1].abs() < 1e-9 && rot[1][1].abs() < 1e-9;
+        let columns = if upright {
+            Columns::PerImageColumn(
+                (0..w)
+                    .map(|x| {
+                        let d = ray_map(x as f64 + 0.5, k.cy);
+                        self.column(&scene, view, [o[0], o[1]], [d[0], d[1]])
+                    })
+                    .collect(),
+            )
         } else {
-            Vec::new()
+            self.azimuth_columns(&scene, view, o, &ray_map)
+                .unwrap_or(Columns::PerPixel)
         };
         let mut color = vec![[0f32; 3]; w * h];
         let mut depth = vec![0f32; w * h];
@@ -255,11 +293,13 @@ impl SimCamera {
             for x in 0..w {
                 let d = ray_map(x as f64 + 0.5, y as f64 + 0.5);
                 let own;
-                let col = if upright {
-                    &columns[x]
-                } else {
-                    own = self.column(&scene, view, [o[0], o[1]], [d[0], d[1]]);
-                    &own
+                let col = match &columns {
+                    Columns::PerImageColumn(c) => &c[x],
+                    Columns::ByAzimuth(b) => b.nearest([d[0], d[1]]),
+                    Columns::PerPixel => {
+                        own = self.column(&scene, view, [o[0], o[1]], [d[0], d[1]]);
+                        &own
+                    }
                 };
                 let (c, t) = self.shade(o, d, col);
                 color[y * w + x] = c;
@@ -293,6 +333,61 @@ impl SimCamera {
         image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, self.params.jpeg_quality)
             .encode_image(img)?;
         Ok(out)
+    }
+
+    /// Columns for a tilted camera, a quarter pixel of azimuth apart: the surfaces along a
+    /// horizontal direction do not depend on elevation, and a pixel then lands at most an eighth
+    /// of a pixel from its own azimuth — the per-pixel cast costs six times more. `None` when
+    /// the optical axis is nearly vertical or the frame spans too wide an azimuth to bin.
+    fn azimuth_columns(
+        &self,
+        scene: &LidarScene,
+        view: &CameraView,
+        o: [f64; 3],
+        ray_map: &impl Fn(f64, f64) -> [f64; 3],
+    ) -> Option<Columns> {
+        let k = self.calib.intrinsics;
+        let (w, h) = (f64::from(k.width), f64::from(k.height));
+        let c = ray_map(k.cx, k.cy);
+        let n = c[0].hypot(c[1]);
+        if n < 0.2 * c[2].abs() {
+            return None;
+        }
+        let axis = [c[0] / n, c[1] / n];
+        // The azimuth is monotonic along image rows and columns, so the border holds its range.
+        let mut border = Vec::new();
+        for i in 0..=64 {
+            let f = f64::from(i) / 64.0;
+            border.extend([(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)]);
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (u, v) in border {
+            let d = ray_map(u, v);
+            if d[0].hypot(d[1]) < 1e-9 {
+                return None;
+            }
+            let a = AzimuthColumns::azimuth(axis, [d[0], d[1]]);
+            lo = lo.min(a);
+            hi = hi.max(a);
+        }
+        let step = 0.25 / k.fx;
+        let count = ((hi - lo) / step).ceil() as usize + 1;
+        if hi - lo >= std::f64::consts::PI || count > 16 * k.width as usize {
+            return None;
+        }
+        let columns = (0..count)
+            .map(|i| {
+                let (s, c) = (lo + i as f64 * step).sin_cos();
+                let d = [axis[0] * c - axis[1] * s, axis[0] * s + axis[1] * c];
+                self.column(scene, view, [o[0], o[1]], d)
+            })
+            .collect();
+        Some(Columns::ByAzimuth(AzimuthColumns {
+            axis,
+            first: lo,
+            step,
+            columns,
+        }))
     }
 
     /// Every vertical surface the horizontal ray from `o` along `d` (not unit) crosses.
