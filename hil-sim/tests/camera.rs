@@ -203,6 +203,54 @@ fn a_tilted_camera_renders_where_the_calibration_projects() {
 }
 
 #[test]
+fn a_tilted_cameras_azimuth_bins_render_what_casting_every_pixel_renders() {
+    let mut calib = calibration(320, 240);
+    calib.mount.pitch = -0.26;
+    calib.mount.roll = 0.03;
+    let facings = (0..12)
+        .flat_map(|i| {
+            let upc = if i % 2 == 0 { "white" } else { "stripes" };
+            let along = 1.0 + 0.11 * f64::from(i);
+            [facing(upc, along, 0.05), facing(upc, along, 0.3)]
+        })
+        .collect();
+    let cam = camera(&stocking(facings, vec![]), calib, CameraParams::ideal());
+    let mut v = view(1.85);
+    v.boxes = vec![BoxObstacle {
+        center: Point2::new(1.6, FACE_Y - 0.3),
+        yaw: 0.4,
+        size: [0.3, 0.3],
+    }];
+    v.people = vec![Circle {
+        center: Point2::new(2.2, FACE_Y - 0.35),
+        radius: 0.2,
+    }];
+    let binned = cam.render(&v, 0.0);
+    let exact = cam.render_per_pixel(&v, 0.0);
+    // The stripes are 1 cm wide, about 5 px here. A bin is at most an eighth of a pixel off the
+    // pixel's own azimuth, so where the two differ an edge has moved onto the pixel: its colour
+    // is a neighbour's in the exact frame.
+    let close = |a: &Rgb<u8>, b: &Rgb<u8>| a.0.iter().zip(b.0).all(|(x, y)| x.abs_diff(y) <= 8);
+    let (w, h) = binned.dimensions();
+    let mut differ = 0;
+    for (x, y, p) in binned.enumerate_pixels() {
+        if close(p, exact.get_pixel(x, y)) {
+            continue;
+        }
+        differ += 1;
+        let neighbour = (x.saturating_sub(1)..=(x + 1).min(w - 1))
+            .flat_map(|nx| (y.saturating_sub(1)..=(y + 1).min(h - 1)).map(move |ny| (nx, ny)))
+            .any(|(nx, ny)| close(p, exact.get_pixel(nx, ny)));
+        assert!(neighbour, "({x}, {y}): {p:?} is no neighbour's colour");
+    }
+    let total = (w * h) as usize;
+    assert!(differ * 50 < total, "{differ} of {total} pixels differ");
+    // Not an empty frame: the white facings fill a good part of it.
+    let whites = exact.pixels().filter(|p| white(p)).count();
+    assert!(whites * 20 > total, "{whites} white pixels of {total}");
+}
+
+#[test]
 fn a_box_and_a_person_in_front_hide_the_facing() {
     let calib = calibration(640, 480);
     let cam = camera(

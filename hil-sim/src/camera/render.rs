@@ -155,7 +155,8 @@ enum Columns {
     PerImageColumn(Vec<Column>),
     /// Tilted camera: columns at fixed steps of azimuth, each pixel using its nearest.
     ByAzimuth(AzimuthColumns),
-    /// A tilt the binning does not cover (the view nearly straight down or up): per pixel.
+    /// Every pixel on its own: the exact reference, and a tilt the binning does not cover (the
+    /// view nearly straight down or up).
     PerPixel,
 }
 
@@ -254,6 +255,16 @@ impl SimCamera {
     /// The frame seen from `view` at time `t_s` (drift and noise depend on it; the same seed,
     /// view and time give the same image).
     pub fn render(&self, view: &CameraView, t_s: f64) -> RgbImage {
+        self.render_with(view, t_s, false)
+    }
+
+    /// [`Self::render`] with every pixel's surfaces found along its own azimuth: exact, and six
+    /// times slower for a tilted camera; the reference its azimuth bins are checked against.
+    pub fn render_per_pixel(&self, view: &CameraView, t_s: f64) -> RgbImage {
+        self.render_with(view, t_s, true)
+    }
+
+    fn render_with(&self, view: &CameraView, t_s: f64, per_pixel: bool) -> RgbImage {
         let k = self.calib.intrinsics;
         let (w, h) = (k.width as usize, k.height as usize);
         let (o, rot) = self.camera_pose(view.pose);
@@ -274,7 +285,9 @@ impl SimCamera {
         // Camera "down" straight down: the mount has no pitch or roll, and a column's rays share
         // one azimuth.
         let upright = rot[0][1].abs() < 1e-9 && rot[1][1].abs() < 1e-9;
-        let columns = if upright {
+        let columns = if per_pixel {
+            Columns::PerPixel
+        } else if upright {
             Columns::PerImageColumn(
                 (0..w)
                     .map(|x| {
