@@ -315,6 +315,14 @@ struct RunArgs {
     /// Camera frames per second (simulated time in-process, real time on the pty transport).
     #[arg(long, requires = "stock")]
     camera_rate: Option<f64>,
+    /// Camera tilt from level, radians (negative looks down; the paper's mounting is level).
+    #[arg(
+        long,
+        requires = "stock",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    camera_pitch: f64,
 }
 
 fn run_tour(a: RunArgs) -> Result<()> {
@@ -336,6 +344,7 @@ fn run_tour(a: RunArgs) -> Result<()> {
                 width,
                 height,
                 rate_hz: a.camera_rate.unwrap_or(CameraConfig::DEFAULT_RATE_HZ),
+                pitch_rad: a.camera_pitch,
             };
             cam.check()?;
             Some(cam)

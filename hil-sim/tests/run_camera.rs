@@ -1,6 +1,6 @@
 //! `hil-sim run` with the simulated camera, in process: frames rendered at the camera rate on
 //! the simulated clock land in the run log as JPEGs of the configured size, in stamp order, and
-//! the report counts them.
+//! the report counts them; the log's header carries the camera's calibration, tilt included.
 
 use hil_sim::catalog::{generate as make_catalog, write, CatalogParams};
 use hil_sim::run::{run, CameraConfig, RunConfig, Transport};
@@ -15,6 +15,8 @@ use std::path::Path;
 const DURATION_S: f64 = 20.0;
 const RATE_HZ: f64 = 2.0;
 const SIZE: (u32, u32) = (640, 480);
+/// Tilted a little down, so the run also goes through the tilted renderer.
+const PITCH_RAD: f64 = -0.2;
 
 /// A 14 m × 10 m shop with two aisles, a 12-product catalog and its planned tour's sides
 /// stocked: the config of a short camera run.
@@ -63,6 +65,7 @@ fn setup(dir: &Path) -> RunConfig {
             width: SIZE.0,
             height: SIZE.1,
             rate_hz: RATE_HZ,
+            pitch_rad: PITCH_RAD,
         }),
     }
 }
@@ -98,9 +101,12 @@ fn camera_frames_are_logged_at_the_rate_in_stamp_order() {
         frames.len(),
         report.duration_s
     );
-    // The header describes the camera that took the frames.
-    let k = header_camera.unwrap().intrinsics;
+    // The header describes the camera that took the frames, tilt included: the dock projects
+    // with it.
+    let camera = header_camera.unwrap();
+    let k = camera.intrinsics;
     assert_eq!((k.width, k.height), SIZE);
+    assert_eq!(camera.mount.pitch, PITCH_RAD);
 
     let duration_ns = (report.duration_s * 1e9) as u64 + 1_000_000;
     for w in frames.windows(2) {
@@ -141,6 +147,14 @@ fn a_bad_camera_rate_or_a_stocking_of_another_map_is_refused() {
     }
     let e = run(&cfg).unwrap_err().to_string();
     assert!(e.contains("camera rate"), "{e}");
+    for pitch in [f64::NAN, -0.9] {
+        let mut cfg = setup(dir.path());
+        if let Some(c) = cfg.camera.as_mut() {
+            c.pitch_rad = pitch;
+        }
+        let e = run(&cfg).unwrap_err().to_string();
+        assert!(e.contains("camera pitch"), "{pitch}: {e}");
+    }
 
     let mut cfg = setup(dir.path());
     let other = dir.path().join("other.yaml");

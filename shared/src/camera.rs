@@ -65,7 +65,7 @@ impl Mount {
     /// The paper's mounting (III-B): 0.46 m above the floor, looking to the robot's right,
     /// level (the paper gives no tilt). Tilted down 0.26 rad the frame reaches the bottom board
     /// and names more bottom-shelf products right, but sees less of each section and labelled
-    /// more shelf wrong (docs/recognition-accuracy.md, "Tilting the camera down").
+    /// more shelf wrong (docs/recognition-accuracy.md, "Session 13: tilting the camera down").
     pub const PAPER: Self = Self {
         x: 0.0,
         y: -0.15,

@@ -56,6 +56,7 @@ fn simulate(dir: &Path) -> RunConfig {
             width: 640,
             height: 480,
             rate_hz: RATE_HZ,
+            pitch_rad: 0.0,
         }),
     };
     run(&cfg).unwrap();

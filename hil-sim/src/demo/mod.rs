@@ -67,6 +67,11 @@ pub struct DemoArgs {
     /// Camera image size, WIDTHxHEIGHT.
     #[arg(long, default_value = "640x480")]
     pub camera_size: String,
+    /// Camera tilt from level, radians, negative looking down. Level (the paper's mounting)
+    /// sees the second shelf whole and the top of the bottom one's packages; -0.26 reaches the
+    /// bottom board (docs/recognition-accuracy.md, "Session 13: tilting the camera down").
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub camera_pitch: f64,
     /// People walking the store.
     #[arg(long, default_value_t = 2)]
     pub people: usize,
@@ -140,6 +145,7 @@ pub struct DemoConfig {
     pub speed_mps: f64,
     pub camera_rate_hz: f64,
     pub camera_size: (u32, u32),
+    pub camera_pitch_rad: f64,
     pub people: usize,
     pub boxes: usize,
     pub serve: bool,
@@ -179,6 +185,12 @@ impl DemoConfig {
             "--camera-rate {}: expected a positive rate",
             a.camera_rate
         );
+        let max_pitch = crate::run::CameraConfig::MAX_PITCH_RAD;
+        anyhow::ensure!(
+            a.camera_pitch.is_finite() && a.camera_pitch.abs() <= max_pitch,
+            "--camera-pitch {}: expected -{max_pitch} to {max_pitch} radians",
+            a.camera_pitch
+        );
         let camera_size = crate::camera::parse_size(&a.camera_size).with_context(|| {
             format!(
                 "--camera-size {:?}: expected WIDTHxHEIGHT, e.g. 640x480",
@@ -195,6 +207,7 @@ impl DemoConfig {
             speed_mps: BASE_SPEED_MPS * a.speedup,
             camera_rate_hz: a.camera_rate * a.speedup,
             camera_size,
+            camera_pitch_rad: a.camera_pitch,
             people: a.people,
             boxes: a.boxes,
             serve: !a.no_serve,
@@ -214,6 +227,7 @@ impl DemoConfig {
             width: self.camera_size.0,
             height: self.camera_size.1,
             rate_hz: self.camera_rate_hz,
+            pitch_rad: self.camera_pitch_rad,
         }
     }
 
@@ -452,6 +466,7 @@ mod tests {
             (&["--products", "3", "--departments", "4"][..], "--products"),
             (&["--camera-size", "640by480"][..], "--camera-size"),
             (&["--camera-rate", "0"][..], "--camera-rate"),
+            (&["--camera-pitch", "-1.2"][..], "--camera-pitch"),
         ] {
             let err = format!("{:#}", cfg(args).unwrap_err());
             assert!(err.contains(flag), "{args:?}: {err}");

@@ -67,12 +67,16 @@ pub struct CameraConfig {
     pub width: u32,
     pub height: u32,
     pub rate_hz: f64,
+    /// Tilt of the optical axis from level, radians, negative looking down (the robot records
+    /// the same calibration, so the dock projects with it).
+    pub pitch_rad: f64,
 }
 
 impl CameraConfig {
     /// Small enough to render in real time on the pty transport.
     pub const DEFAULT_SIZE: (u32, u32) = (640, 480);
     pub const DEFAULT_RATE_HZ: f64 = 5.0;
+    pub const MAX_PITCH_RAD: f64 = 0.7;
 
     /// Refuses a size or rate the renderer or the camera link would refuse later, mid-run.
     pub fn check(&self) -> Result<()> {
@@ -86,6 +90,13 @@ impl CameraConfig {
             self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 120.0,
             "camera rate {} Hz is outside (0, 120]",
             self.rate_hz
+        );
+        anyhow::ensure!(
+            self.pitch_rad.is_finite() && self.pitch_rad.abs() <= Self::MAX_PITCH_RAD,
+            "camera pitch {} rad is outside ±{} (beyond it the frame sees the floor or the \
+             ceiling, not the shelves)",
+            self.pitch_rad,
+            Self::MAX_PITCH_RAD
         );
         Ok(())
     }
@@ -129,8 +140,10 @@ pub fn sim_camera(
         seed,
         ..crate::camera::CameraParams::default()
     };
+    let mut calibration = crate::camera::calibration(cam.width, cam.height);
+    calibration.mount.pitch = cam.pitch_rad;
     Ok(crate::camera::SimCamera::new(
-        crate::camera::calibration(cam.width, cam.height),
+        calibration,
         std::sync::Arc::new(assets),
         params,
     )?)
