@@ -4,7 +4,10 @@
 //!
 //! `cargo bench -p hil-sim --bench sweep` — env `SWEEP_SEEDS` (default 20), `SWEEP_MAPS`
 //! (comma-separated names under ../shared/data/maps, default all), `SWEEP_OUT` (default
-//! target/sweep), `SWEEP_THREADS` (default 2).
+//! target/sweep), `SWEEP_THREADS` (default 2), `SWEEP_KEEP_LOGS=1`. A run's log is 30–150 MB
+//! (every scan at 40 Hz), 12 GB for the whole sweep, so only the logs of runs that collided or
+//! missed a deadline are kept for `robot replay` unless `SWEEP_KEEP_LOGS` asks for all; every
+//! run keeps its report, tracks and trajectory picture.
 
 use hil_sim::run::{Report, RunConfig, Transport};
 use std::path::PathBuf;
@@ -48,6 +51,7 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(2);
+    let keep_logs = std::env::var_os("SWEEP_KEEP_LOGS").is_some();
     let out_root = std::env::var("SWEEP_OUT")
         .map(PathBuf::from)
         .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/sweep"));
@@ -113,6 +117,13 @@ fn main() {
                     };
                     match hil_sim::run::run(&cfg) {
                         Ok(r) => {
+                            let replay = r.collisions > 0 || r.deadline_misses > 0;
+                            if !(keep_logs || replay) {
+                                let log = cfg.out.join("log");
+                                if let Err(e) = std::fs::remove_dir_all(&log) {
+                                    eprintln!("{name} seed {seed}: {}: {e}", log.display());
+                                }
+                            }
                             if let Ok(mut v) = reports.lock() {
                                 v.push(r);
                             }
