@@ -368,20 +368,18 @@ impl SimCamera {
         }
         let axis = [c[0] / n, c[1] / n];
         // The azimuth is monotonic along image rows and columns, so the border holds its range.
-        let mut border = Vec::new();
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for i in 0..=64 {
             let f = f64::from(i) / 64.0;
-            border.extend([(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)]);
-        }
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (u, v) in border {
-            let d = ray_map(u, v);
-            if d[0].hypot(d[1]) < 1e-9 {
-                return None;
+            for (u, v) in [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)] {
+                let d = ray_map(u, v);
+                if d[0].hypot(d[1]) < 1e-9 {
+                    return None;
+                }
+                let a = AzimuthColumns::azimuth(axis, [d[0], d[1]]);
+                lo = lo.min(a);
+                hi = hi.max(a);
             }
-            let a = AzimuthColumns::azimuth(axis, [d[0], d[1]]);
-            lo = lo.min(a);
-            hi = hi.max(a);
         }
         let step = 0.25 / k.fx;
         let count = ((hi - lo) / step).ceil() as usize + 1;
