@@ -51,6 +51,12 @@ pub struct ProjectionConfig {
     /// on the model and 500-product stores' drives 25–50 % of the detections placed from
     /// them were of another department, against 1–3 % nearer square.
     pub max_off_normal_deg: f64,
+    /// A face farther than this from the camera is another shelf, seen past a side's end or
+    /// through a gap. On the tour the camera is 0.4–0.9 m from the face it photographs; the
+    /// few detections placed 4–9 m out (model and 500-product drives) show a product at a
+    /// tenth of the size the templates are matched at, and placed on the near side, two of
+    /// them labelled 0.13 m of baby care as hair care.
+    pub max_view_distance_m: f64,
 }
 
 impl Default for ProjectionConfig {
@@ -61,6 +67,7 @@ impl Default for ProjectionConfig {
             outlier_m: 0.05,
             max_side_distance_m: 0.25,
             max_off_normal_deg: 45.0,
+            max_view_distance_m: 2.0,
         }
     }
 }
@@ -110,6 +117,8 @@ pub enum ProjectError {
     NoSide { distance_m: f64 },
     #[error("the shelf face is seen {off_normal_deg:.0}° off square, too oblique to trust")]
     Oblique { off_normal_deg: f64 },
+    #[error("the face the ray meets is {distance_m:.1} m from the camera, too far to be the one photographed")]
+    TooFar { distance_m: f64 },
 }
 
 /// Places one detection on the shelf side it stands on. `laser` is the scanner's pose on the
@@ -187,6 +196,10 @@ pub fn project_detection(
     // the fitted line.
     if off_face > cfg.face_half_width_m + CORNER_SLACK_M {
         return Err(ProjectError::RayMissesFace);
+    }
+    let distance_m = hit.dist(o2);
+    if distance_m > cfg.max_view_distance_m {
+        return Err(ProjectError::TooFar { distance_m });
     }
     let z = origin[2] + dir[2] * t;
     let p = robot.transform_point(hit);
@@ -632,6 +645,25 @@ mod tests {
         };
         let (edge, below) = (at(480.0).unwrap(), at(600.0).unwrap());
         assert!(below < edge - 0.05, "{below} vs {edge}");
+        // The same face 2.65 m from the camera is not the one the tour photographs.
+        let afar = Pose2::new(3.0, 2.8, 0.0);
+        let (far_ranges, far_view) = scene(afar, laser, false);
+        let far_view = ScanView {
+            ranges: &far_ranges,
+            ..far_view
+        };
+        let seen_from = |cfg: &ProjectionConfig| {
+            project_detection(&det, &camera, laser, &far_view, afar, &[side()], cfg)
+        };
+        assert!(matches!(
+            seen_from(&cfg),
+            Err(ProjectError::TooFar { distance_m }) if (distance_m - 2.65).abs() < 0.01
+        ));
+        let long_sighted = ProjectionConfig {
+            max_view_distance_m: 3.0,
+            ..cfg
+        };
+        assert!(seen_from(&long_sighted).is_ok());
         let off = ImageDetection {
             u: 1000.0,
             ..det.clone()
