@@ -52,7 +52,7 @@ pub struct ProjectionConfig {
     /// them were of another department, against 1–3 % nearer square.
     pub max_off_normal_deg: f64,
     /// A face farther than this from the camera is another shelf, seen past a side's end or
-    /// through a gap. On the tour the camera is 0.4–0.9 m from the face it photographs; the
+    /// through a gap. On the tour the camera is 0.4–1.0 m from the face it photographs; the
     /// few detections placed 4–9 m out (model and 500-product drives) show a product at a
     /// tenth of the size the templates are matched at, and placed on the near side, two of
     /// them labelled 0.13 m of baby care as hair care.
