@@ -51,6 +51,15 @@ pub fn db_path(data_dir: &Path) -> PathBuf {
 /// last two sharing one cache of store profiles. `attempts` is the queue's attempt count for
 /// the jobs they queue.
 pub fn processing_registry(data_dir: &Path, attempts: u32) -> Registry {
+    processing_registry_with(data_dir, attempts, semantic::ProjectionConfig::default())
+}
+
+/// [`processing_registry`] with recognition's detections placed by `projection`.
+pub fn processing_registry_with(
+    data_dir: &Path,
+    attempts: u32,
+    projection: semantic::ProjectionConfig,
+) -> Registry {
     use crate::ingest::{ingest_segment, IngestConfig};
     use crate::jobs::{ingest, recognize, semantic};
     let profiles = Arc::new(crate::store::ProfileCache::default());
@@ -66,7 +75,10 @@ pub fn processing_registry(data_dir: &Path, attempts: u32) -> Registry {
         )
         .register(
             recognize::RECOGNIZE,
-            recognize::Recognizer::new(profiles.clone(), attempts),
+            recognize::Recognizer {
+                projection,
+                ..recognize::Recognizer::new(profiles.clone(), attempts)
+            },
         )
         .register(semantic::SEMANTIC, semantic::SemanticMapper::new(profiles))
 }

@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod catalog;
 pub mod demo;
+pub mod demo_sweep;
 pub mod fakes;
 pub mod render;
 pub mod run;

@@ -47,6 +47,9 @@ enum Command {
     Render(RenderArgs),
     /// The whole product in one command: store, plan, dock, HIL run, upload, processing, figures.
     Demo(hil_sim::demo::DemoArgs),
+    /// The demo over fresh seeds of each store size, or its frames processed again
+    /// (`--reprocess`): per-seed recognition figures and their spread.
+    DemoSweep(hil_sim::demo_sweep::SweepArgs),
 }
 
 #[derive(clap::Args)]
@@ -420,6 +423,10 @@ fn main() -> Result<()> {
         Command::Render(a) => render_frame(a),
         Command::Demo(a) => {
             hil_sim::demo::run(&hil_sim::demo::DemoConfig::from_args(&a)?)?;
+            Ok(())
+        }
+        Command::DemoSweep(a) => {
+            hil_sim::demo_sweep::run(&a)?;
             Ok(())
         }
         Command::Lidar(a) => run_fake(Fake::Lidar, &a),

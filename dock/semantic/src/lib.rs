@@ -15,7 +15,8 @@ pub mod virtual_map;
 
 pub use eval::{evaluate, DepartmentScore, EvalError, Evaluation};
 pub use project::{
-    project_detection, ImageDetection, ProjectError, ProjectedDetection, ProjectionConfig, ScanView,
+    project_detection, ImageDetection, ProjectError, ProjectedDetection, ProjectionConfig,
+    ScanView, SizeEvidence,
 };
 pub use result::{build_semantic_map, DepartmentSection, MapObject, SemanticMap, SoftLabel};
 pub use segment::{segment_map, BoundaryRule, SegmentConfig};

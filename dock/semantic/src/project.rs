@@ -17,6 +17,16 @@ pub struct ImageDetection {
     pub labels: Vec<SoftLabel>,
     /// Heatmap peak: how much this sighting counts when merged with others.
     pub score: f64,
+    /// The box's width and height in pixels, and the catalogue's width and height (metres) of
+    /// the most likely product, when both are known: at the face's depth they must agree.
+    pub size: Option<SizeEvidence>,
+}
+
+/// What a detection's box says of the product's size, and what the catalogue says.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SizeEvidence {
+    pub box_px: [f64; 2],
+    pub product_m: [f64; 2],
 }
 
 /// A laser scan borrowed from wherever it is stored (run log, simulator): bearings in the
@@ -57,6 +67,11 @@ pub struct ProjectionConfig {
     /// tenth of the size the templates are matched at, and placed on the near side, two of
     /// them labelled 0.13 m of baby care as hair care.
     pub max_view_distance_m: f64,
+    /// A box whose size at the face's depth is more than this factor off the most likely
+    /// product's catalogue size (the geometric mean of width and height) is that template
+    /// matching something else at a scale no product of its size is seen at: shelf edges,
+    /// another package's print. Right detections lie within about 1.0–1.2 × (docs/recognition.md).
+    pub max_size_ratio: f64,
 }
 
 impl Default for ProjectionConfig {
@@ -68,6 +83,7 @@ impl Default for ProjectionConfig {
             max_side_distance_m: 0.25,
             max_off_normal_deg: 45.0,
             max_view_distance_m: 2.0,
+            max_size_ratio: 1.5,
         }
     }
 }
@@ -119,6 +135,8 @@ pub enum ProjectError {
     Oblique { off_normal_deg: f64 },
     #[error("the face the ray meets is {distance_m:.1} m from the camera, too far to be the one photographed")]
     TooFar { distance_m: f64 },
+    #[error("the box is {ratio:.2} × the product's catalogue size at the face's depth")]
+    WrongSize { ratio: f64 },
 }
 
 /// Places one detection on the shelf side it stands on. `laser` is the scanner's pose on the
@@ -200,6 +218,17 @@ pub fn project_detection(
     let distance_m = hit.dist(o2);
     if distance_m > cfg.max_view_distance_m {
         return Err(ProjectError::TooFar { distance_m });
+    }
+    // `t` is the depth along the optical axis (the ray's z is 1 in the camera frame).
+    if let Some(size) = &det.size {
+        let seen = [
+            size.box_px[0] * t / k.fx / size.product_m[0],
+            size.box_px[1] * t / k.fy / size.product_m[1],
+        ];
+        let ratio = (seen[0] * seen[1]).sqrt();
+        if ratio.is_finite() && !(1.0 / cfg.max_size_ratio..=cfg.max_size_ratio).contains(&ratio) {
+            return Err(ProjectError::WrongSize { ratio });
+        }
     }
     let z = origin[2] + dir[2] * t;
     let p = robot.transform_point(hit);
@@ -505,6 +534,7 @@ mod tests {
                     v: px[1],
                     labels: labels(),
                     score: 2.0,
+                    size: None,
                 };
                 if let Ok(p) = project_detection(&det, &camera, laser, &view, robot, &[side()], cfg)
                 {
@@ -557,6 +587,7 @@ mod tests {
                     v: px[1],
                     labels: labels(),
                     score: 2.0,
+                    size: None,
                 };
                 let p =
                     project_detection(&det, &camera, laser, &view, robot, &[side()], &cfg).unwrap();
@@ -584,6 +615,7 @@ mod tests {
             v: 240.0,
             labels: labels(),
             score: 1.0,
+            size: None,
         };
         (camera, det)
     }
@@ -621,6 +653,46 @@ mod tests {
             ..cfg
         };
         assert!(run(0.9, &lenient).is_ok());
+    }
+
+    #[test]
+    fn a_box_the_wrong_size_for_its_product_at_the_faces_depth_is_refused() {
+        let (camera, det) = frame_centre();
+        let laser = Pose2::default();
+        let robot = Pose2::new(3.0, 0.8, 0.0);
+        let (ranges, view) = scene(robot, laser, false);
+        let view = ScanView {
+            ranges: &ranges,
+            ..view
+        };
+        let cfg = ProjectionConfig::default();
+        let first = project_detection(&det, &camera, laser, &view, robot, &[side()], &cfg).unwrap();
+        // The face's depth along the optical axis, from the placed point and the mount.
+        let cam = robot.transform_point(Point2::new(camera.mount.x, camera.mount.y));
+        let depth = cam.dist(Point2::new(first.point[0], first.point[1]));
+        let k = &camera.intrinsics;
+        // A 0.2 × 0.3 m product fills 0.2·fx/depth × 0.3·fy/depth pixels there.
+        let with_box = |factor: f64| ImageDetection {
+            size: Some(SizeEvidence {
+                box_px: [factor * 0.2 * k.fx / depth, factor * 0.3 * k.fy / depth],
+                product_m: [0.2, 0.3],
+            }),
+            ..det.clone()
+        };
+        let run = |d: &ImageDetection| {
+            project_detection(d, &camera, laser, &view, robot, &[side()], &cfg)
+        };
+        for ok in [1.0, 1.4, 0.7] {
+            assert!(run(&with_box(ok)).is_ok(), "{ok}");
+        }
+        for bad in [1.6, 0.6, 3.0] {
+            match run(&with_box(bad)) {
+                Err(ProjectError::WrongSize { ratio }) => {
+                    assert!((ratio - bad).abs() < 0.02, "{bad}: {ratio}")
+                }
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
     }
 
     #[test]

@@ -7,7 +7,9 @@ use std::path::Path;
 use std::sync::Arc;
 
 use rusqlite::{Connection, OptionalExtension, Transaction};
-use semantic::{project_detection, ImageDetection, ProjectionConfig, ScanView, SoftLabel};
+use semantic::{
+    project_detection, ImageDetection, ProjectionConfig, ScanView, SizeEvidence, SoftLabel,
+};
 use serde::{Deserialize, Serialize};
 use shared::geometry::Pose2;
 use vision::recognize::{recognize_colour_frame, Params};
@@ -166,11 +168,22 @@ impl Recognizer {
                         })
                 })
                 .collect();
+            // The box is the most likely product's template at the votes' scale.
+            let size = c
+                .labels
+                .first()
+                .and_then(|&(class, _)| profile.library.products.get(class as usize))
+                .and_then(|p| p.size_m)
+                .map(|[w, h, _]| SizeEvidence {
+                    box_px: [f64::from(c.width), f64::from(c.height)],
+                    product_m: [f64::from(w), f64::from(h)],
+                });
             let det = ImageDetection {
                 u: f64::from(c.x),
                 v: f64::from(c.y),
                 labels: labels.clone(),
                 score: f64::from(c.score),
+                size,
             };
             let placed = match (&f.scan, f.pose) {
                 (Some(s), Some(robot)) => {

@@ -5,7 +5,8 @@
 //! known places onto another texture, so besides the time per stage the bench prints how often
 //! the two matchers agree on a descriptor's best product, the true products' recall (a
 //! candidate of the right product within 20 px of its centre) and the approximate candidates'
-//! agreement with the exact ones. Env: FRAME_PER_PRODUCT (descriptors per product, default 100),
+//! agreement with the exact ones, and the approximate run against the same library without its
+//! per-product calibration (`vision::calibrate`) beside it. Env: FRAME_PER_PRODUCT (descriptors per product, default 100),
 //! FRAME_BINS (frame bin sizes, default 4), FRAME_PROBES (IVF probes, default the recommended
 //! ones), FRAME_PRODUCTS (library sizes, default 60,500,5000), FRAME_MAX_WORK (skip exact
 //! runs above this many query × library descriptor pairs, default 2e10).
@@ -14,6 +15,7 @@ use image::GrayImage;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
+use vision::calibrate::Calibration;
 use vision::library::{BuildParams, Library, LibraryProduct, TemplateImage};
 use vision::recognize::{describe, match_descriptors, votes, Matcher, Params, DEFAULT_PROBES};
 use vision::vote::{candidates, Candidate};
@@ -214,6 +216,10 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                 truth.len()
             );
             let a = pool.install(|| run(&lib, &q, &kps, (w, h), &params, approx))?;
+            // The same frame against the library without its calibration, side by side.
+            let mut plain = lib.clone();
+            plain.calibration = Calibration::neutral(products);
+            let u = pool.install(|| run(&plain, &q, &kps, (w, h), &params, approx))?;
             let line = |name: &str, r: &Run| {
                 format!(
                     "  {name:<7} {:.3} s/frame (NN {:.3}, voting+peaks {:.3}; NN+voting {:.2} CPU s), {} candidates, true-product recall {:.2}",
@@ -226,6 +232,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
                 )
             };
             println!("{head}");
+            println!(
+                "{}; calibrated ({} products discounted) ÷ uncalibrated time {:.3}",
+                line("uncalib", &u),
+                lib.calibration.discounted().len(),
+                (sift + a.nn + a.voting) / (sift + u.nn + u.voting)
+            );
             if kps.len() as f64 * lib.len() as f64 > max_work {
                 println!("  exact   skipped (work > FRAME_MAX_WORK)");
                 println!("{}", line(&approx.to_string(), &a));

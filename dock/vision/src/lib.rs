@@ -1,5 +1,6 @@
 //! Product recognition: dense SIFT, NBNN matching, Hough voting, template libraries.
 
+pub mod calibrate;
 pub mod colour;
 pub mod dsift;
 pub mod ivf;

@@ -10,14 +10,16 @@
 //! products:  upc str | name str | has_size u8 | width,height,depth f32 | n u32 | n × department str
 //! templates: product u32 | width u32 | height u32
 //! colours:   per template: has u8 | (r, g, cover) f32 × 3·CELLS when has = 1
+//! calibration: reference f32 | per product: has u8 | null response f32 | vote weight f32
 //! arrays:    template u32 × d | x f32 × d | y f32 × d | scale f32 × d | descriptor f32 × d·dim
 //! ivf:       lists u32 | centroid f32 × lists·dim | list u32 × d
 //! (str = byte length u32 + UTF-8)
 //! ```
 //! Version 2 added the inverted file (its k-means is too slow to redo at every load), version 3
-//! each template's colour layout ([`crate::colour`]); older files are refused with a request to
-//! rebuild.
+//! each template's colour layout ([`crate::colour`]), version 4 the per-product calibration
+//! ([`crate::calibrate`]); older files are refused with a request to rebuild.
 
+use crate::calibrate::{calibrate, Calibration, CalibrationError, CalibrationParams, SceneReading};
 use crate::colour::{ColourLayout, CELLS};
 use crate::dsift::{dense_sift, luma_to_f32, DsiftError, DsiftParams, ImageView};
 use crate::ivf::Ivf;
@@ -30,7 +32,7 @@ use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8; 8] = b"VISNLIB\0";
 /// Bumped whenever the layout changes.
-pub const LIBRARY_VERSION: u32 = 3;
+pub const LIBRARY_VERSION: u32 = 4;
 
 #[derive(Debug, thiserror::Error)]
 pub enum LibraryError {
@@ -75,6 +77,8 @@ pub enum LibraryError {
     Sift(#[from] DsiftError),
     #[error(transparent)]
     Index(#[from] NnError),
+    #[error("calibrating the library: {0}")]
+    Calibration(#[from] CalibrationError),
 }
 
 /// What recognition and the map need to know of a product.
@@ -125,6 +129,8 @@ pub struct BuildParams {
     pub seed: u64,
     /// Lists of the inverted file for approximate matching; 0 = [`auto_lists`].
     pub ivf_lists: usize,
+    /// The per-product calibration's scenes ([`crate::calibrate`]); `scenes: 0` skips it.
+    pub calibration: CalibrationParams,
 }
 
 impl Default for BuildParams {
@@ -135,6 +141,7 @@ impl Default for BuildParams {
             max_per_product: 300,
             seed: 1,
             ivf_lists: 0,
+            calibration: CalibrationParams::default(),
         }
     }
 }
@@ -154,6 +161,8 @@ pub struct Library {
     pub scale: Vec<f32>,
     /// Per template: its colour layout, when it was built from a colour image.
     pub colour: Vec<Option<ColourLayout>>,
+    /// Per product: how it responds where it is absent, and the weight of its votes.
+    pub calibration: Calibration,
     index: ClassIndex,
     ivf: Ivf,
 }
@@ -187,6 +196,7 @@ impl PartialEq for Library {
             && self.y == o.y
             && self.scale == o.scale
             && self.colour == o.colour
+            && self.calibration == o.calibration
             && self.ivf.centroids() == o.ivf.centroids()
             && self.ivf.list_of() == o.ivf.list_of()
     }
@@ -252,6 +262,7 @@ impl Library {
         } else {
             p.colour
         };
+        let calibration = Calibration::neutral(nc);
         let ivf = match ivf {
             IvfSource::Train { lists, seed } => {
                 let lists = if lists == 0 { auto_lists(n) } else { lists };
@@ -271,6 +282,7 @@ impl Library {
             y: p.y,
             scale: p.scale,
             colour,
+            calibration,
             index,
             ivf,
         })
@@ -337,6 +349,7 @@ impl Library {
         }
         let mut templates = Vec::new();
         let mut colour = Vec::new();
+        let mut greys = Vec::new();
         let mut raw: Vec<Vec<Raw>> = Vec::new();
         let mut infos = Vec::new();
         for (pi, (product, images)) in products.into_iter().enumerate() {
@@ -383,6 +396,7 @@ impl Library {
                         }
                     }
                 }
+                greys.push(t.image);
             }
             if list.is_empty() {
                 return Err(LibraryError::NoDescriptors(product.upc));
@@ -423,13 +437,22 @@ impl Library {
                 parts.scale.push(r.scale);
             }
         }
-        Self::assemble(
+        let mut lib = Self::assemble(
             parts,
             IvfSource::Train {
                 lists: params.ivf_lists,
                 seed: params.seed,
             },
-        )
+        )?;
+        let frame = crate::recognize::Params::default();
+        let reading = SceneReading {
+            step: frame.step,
+            bin_sizes: &frame.bin_sizes,
+            top_k: frame.top_k,
+            vote: &frame.vote,
+        };
+        lib.calibration = calibrate(&lib, &greys, &reading, &params.calibration)?;
+        Ok(lib)
     }
 
     /// Builds from a catalog (`catalog.json` or its folder), resolving images against it.
@@ -558,6 +581,18 @@ impl Library {
                 }
             }
         }
+        out.extend_from_slice(&self.calibration.reference.to_le_bytes());
+        for (null, weight) in self
+            .calibration
+            .null_response
+            .iter()
+            .zip(&self.calibration.vote_weight)
+        {
+            out.push(u8::from(null.is_some()));
+            for v in [null.unwrap_or(0.0), *weight] {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+        }
         for v in &self.template_of {
             out.extend_from_slice(&v.to_le_bytes());
         }
@@ -639,6 +674,27 @@ impl Library {
                 _ => return Err(LibraryError::Corrupt("bad colour flag")),
             });
         }
+        let reference = r.f32()?;
+        let mut null_response = Vec::with_capacity(np.min(r.remaining() / 9));
+        let mut vote_weight = Vec::with_capacity(np.min(r.remaining() / 9));
+        for _ in 0..np {
+            let has = r.take(1)?[0];
+            let (null, weight) = (r.f32()?, r.f32()?);
+            if !(weight.is_finite() && weight > 0.0 && weight <= 1.0) {
+                return Err(LibraryError::Corrupt("vote weight outside (0, 1]"));
+            }
+            null_response.push(match has {
+                0 => None,
+                1 => Some(null),
+                _ => return Err(LibraryError::Corrupt("bad calibration flag")),
+            });
+            vote_weight.push(weight);
+        }
+        let calibration = Calibration {
+            null_response,
+            reference,
+            vote_weight,
+        };
         // The arrays, the list count and the list of each descriptor; the centroids follow.
         let want = nd
             .checked_mul(20 + 4 * dim)
@@ -680,7 +736,9 @@ impl Library {
             scale,
             colour,
         };
-        Self::assemble(parts, IvfSource::Stored { centroids, list_of })
+        let mut lib = Self::assemble(parts, IvfSource::Stored { centroids, list_of })?;
+        lib.calibration = calibration;
+        Ok(lib)
     }
 
     pub fn save(&self, path: &Path) -> Result<(), LibraryError> {
@@ -812,6 +870,37 @@ pub(crate) mod tests {
             }
         }
         img
+    }
+
+    /// `n` textures of 60 × 80 pixels, one per product.
+    pub(crate) fn texture_set(n: usize) -> Vec<GrayImage> {
+        (0..n).map(|i| texture(60, 80, 40 + i as u64)).collect()
+    }
+
+    /// A library of [`texture_set`]`(n)`, one product each, uncalibrated.
+    pub(crate) fn library_of_textures(n: usize) -> Library {
+        let products = texture_set(n)
+            .into_iter()
+            .enumerate()
+            .map(|(i, image)| {
+                (
+                    product(i, "d"),
+                    vec![TemplateImage {
+                        image,
+                        mask: None,
+                        colour: None,
+                    }],
+                )
+            })
+            .collect();
+        let params = BuildParams {
+            calibration: CalibrationParams {
+                scenes: 0,
+                ..CalibrationParams::default()
+            },
+            ..BuildParams::default()
+        };
+        Library::from_images(products, &params).unwrap()
     }
 
     pub(crate) fn product(i: usize, dept: &str) -> LibraryProduct {

@@ -179,15 +179,17 @@ pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
             }
             let i = m.index as usize;
             let t = &lib.templates[lib.template_of[i] as usize];
+            let calibrated = lib.calibration.vote_weight[m.class as usize];
             let ratio = kp.scale / lib.scale[i];
             let dx = (t.width as f32 / 2.0 - lib.x[i]) * ratio;
             let dy = (t.height as f32 / 2.0 - lib.y[i]) * ratio;
             // With fewer than k + 1 products there is no background: vote by closeness alone.
-            let weight = if bg.is_finite() {
-                bg - m.dist
-            } else {
-                1.0 / (1.0 + m.dist)
-            };
+            let weight = calibrated
+                * if bg.is_finite() {
+                    bg - m.dist
+                } else {
+                    1.0 / (1.0 + m.dist)
+                };
             out.push(Vote {
                 class: m.class,
                 x: kp.x + dx,

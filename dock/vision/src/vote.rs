@@ -201,6 +201,116 @@ pub fn gaussian_kernel(sigma: f32) -> Vec<f32> {
         .collect()
 }
 
+/// The heatmaps' grid for one frame: the margin's worth of cells before the frame's corner.
+struct Grid {
+    /// Grid origin in frame pixels, negated.
+    mx: f32,
+    my: f32,
+    width: usize,
+    height: usize,
+}
+
+impl Grid {
+    /// Checks `params` and lays out the grid over `frame` (width, height) plus its margins.
+    fn new(frame: (u32, u32), params: &VoteParams) -> Result<Self, VoteError> {
+        if !(params.cell.is_finite() && params.cell > 0.0) {
+            return Err(VoteError::Cell(params.cell));
+        }
+        if !(params.sigma.is_finite() && params.sigma > 0.0) {
+            return Err(VoteError::Sigma(params.sigma));
+        }
+        if frame.0 == 0 || frame.1 == 0 {
+            return Err(VoteError::EmptyFrame(frame.0, frame.1));
+        }
+        if !(params.margin.is_finite() && (0.0..=1.0).contains(&params.margin)) {
+            return Err(VoteError::Margin(params.margin));
+        }
+        if params.covered_fraction.is_nan() || params.covered_fraction <= 0.0 {
+            return Err(VoteError::Covered(params.covered_fraction));
+        }
+        let mx = (frame.0 as f32 * params.margin / params.cell).ceil() * params.cell;
+        let my = (frame.1 as f32 * params.margin / params.cell).ceil() * params.cell;
+        Ok(Self {
+            mx,
+            my,
+            width: ((frame.0 as f32 + 2.0 * mx) / params.cell).ceil() as usize,
+            height: ((frame.1 as f32 + 2.0 * my) / params.cell).ceil() as usize,
+        })
+    }
+
+    /// The cells a frame rectangle (x, y, width, height) covers, clipped to the grid: x0, y0,
+    /// x1, y1 with the ends exclusive.
+    fn cells_of(&self, r: &[f32; 4], params: &VoteParams) -> [usize; 4] {
+        let to = |v: f32, m: f32, n: usize, up: bool| {
+            let c = (v + m) / params.cell;
+            (if up { c.ceil() } else { c.floor() }).clamp(0.0, n as f32) as usize
+        };
+        [
+            to(r[0], self.mx, self.width, false),
+            to(r[1], self.my, self.height, false),
+            to(r[0] + r[2], self.mx, self.width, true),
+            to(r[1] + r[3], self.my, self.height, true),
+        ]
+    }
+
+    /// One class's votes stamped and blurred.
+    fn heatmap(&self, group: &[Vote], params: &VoteParams) -> Heatmap {
+        let mut map = Heatmap::new(self.width, self.height);
+        for v in group {
+            map.impulse(
+                (v.x + self.mx) / params.cell,
+                (v.y + self.my) / params.cell,
+                v.weight,
+            );
+        }
+        map.blur(params.sigma / params.cell);
+        map
+    }
+}
+
+/// The usable votes (positive, finite weight) grouped by class, classes ascending.
+fn by_class(votes: &[Vote]) -> Vec<Vec<Vote>> {
+    let mut sorted: Vec<Vote> = votes
+        .iter()
+        .copied()
+        .filter(|v| v.weight > 0.0 && v.weight.is_finite())
+        .collect();
+    sorted.sort_by_key(|v| v.class);
+    sorted
+        .chunk_by(|a, b| a.class == b.class)
+        .map(<[Vote]>::to_vec)
+        .collect()
+}
+
+/// Each voted class's highest heatmap value inside each of `regions` (x, y, width, height in
+/// frame pixels; 0 for a region off the heatmaps), classes ascending: how strongly a class
+/// would claim a product centred there, whatever the other classes claim.
+pub fn region_maxima(
+    votes: &[Vote],
+    frame: (u32, u32),
+    params: &VoteParams,
+    regions: &[[f32; 4]],
+) -> Result<Vec<(u32, Vec<f32>)>, VoteError> {
+    let grid = Grid::new(frame, params)?;
+    let cells: Vec<[usize; 4]> = regions.iter().map(|r| grid.cells_of(r, params)).collect();
+    Ok(by_class(votes)
+        .par_iter()
+        .map(|group| {
+            let map = grid.heatmap(group, params);
+            let maxima = cells
+                .iter()
+                .map(|&[x0, y0, x1, y1]| {
+                    (y0..y1)
+                        .flat_map(|y| map.cells[y * map.width + x0..y * map.width + x1].iter())
+                        .copied()
+                        .fold(0.0, f32::max)
+                })
+                .collect();
+            (group[0].class, maxima)
+        })
+        .collect())
+}
+
 struct Peak {
     class: u32,
     x: f32,
@@ -222,43 +332,14 @@ pub fn candidates<F>(
 where
     F: Fn(u32) -> (f32, f32) + Sync,
 {
-    if !(params.cell.is_finite() && params.cell > 0.0) {
-        return Err(VoteError::Cell(params.cell));
-    }
-    if !(params.sigma.is_finite() && params.sigma > 0.0) {
-        return Err(VoteError::Sigma(params.sigma));
-    }
-    if frame.0 == 0 || frame.1 == 0 {
-        return Err(VoteError::EmptyFrame(frame.0, frame.1));
-    }
-    if !(params.margin.is_finite() && (0.0..=1.0).contains(&params.margin)) {
-        return Err(VoteError::Margin(params.margin));
-    }
-    if params.covered_fraction.is_nan() || params.covered_fraction <= 0.0 {
-        return Err(VoteError::Covered(params.covered_fraction));
-    }
-    // Grid origin in frame pixels: the margin's worth of cells before the frame's corner.
-    let mx = (frame.0 as f32 * params.margin / params.cell).ceil() * params.cell;
-    let my = (frame.1 as f32 * params.margin / params.cell).ceil() * params.cell;
-    let gw = ((frame.0 as f32 + 2.0 * mx) / params.cell).ceil() as usize;
-    let gh = ((frame.1 as f32 + 2.0 * my) / params.cell).ceil() as usize;
-    let mut sorted: Vec<Vote> = votes
-        .iter()
-        .copied()
-        .filter(|v| v.weight > 0.0 && v.weight.is_finite())
-        .collect();
-    sorted.sort_by_key(|v| v.class);
-    let groups: Vec<&[Vote]> = sorted.chunk_by(|a, b| a.class == b.class).collect();
-    let sigma_cells = params.sigma / params.cell;
+    let grid = Grid::new(frame, params)?;
+    let groups = by_class(votes);
     let same = params.same_product_fraction;
+    let (mx, my) = (grid.mx, grid.my);
     let mut peaks: Vec<Peak> = groups
         .par_iter()
         .flat_map_iter(|group| {
-            let mut map = Heatmap::new(gw, gh);
-            for v in group.iter() {
-                map.impulse((v.x + mx) / params.cell, (v.y + my) / params.cell, v.weight);
-            }
-            map.blur(sigma_cells);
+            let map = grid.heatmap(group, params);
             let class = group[0].class;
             let (tw, th) = template_size(class);
             let found = map.peaks(params.epsilon, params.peaks_per_class.max(1));

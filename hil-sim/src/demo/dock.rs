@@ -41,6 +41,15 @@ impl Dock {
     /// Serves an existing dock folder on loopback `port` (0: any free port), as
     /// `dock serve --data DIR` does: what a finished demo's `DIR/dock` shows again.
     pub fn open(data_dir: &Path, port: u16) -> Result<Self> {
+        Self::open_with(data_dir, port, semantic::ProjectionConfig::default())
+    }
+
+    /// [`Dock::open`] with detections placed by `projection`.
+    pub fn open_with(
+        data_dir: &Path,
+        port: u16,
+        projection: semantic::ProjectionConfig,
+    ) -> Result<Self> {
         let data_dir = data_dir.to_path_buf();
         let listener = std::net::TcpListener::bind(("127.0.0.1", port))
             .with_context(|| format!("cannot listen on 127.0.0.1:{port}"))?;
@@ -52,7 +61,7 @@ impl Dock {
         let serve_dir = data_dir.clone();
         let thread = std::thread::Builder::new()
             .name("dock".into())
-            .spawn(move || serve(listener, &serve_dir, stop_rx))
+            .spawn(move || serve(listener, &serve_dir, projection, stop_rx))
             .context("cannot start the dock's thread")?;
         let dock = Self {
             addr,
@@ -102,6 +111,7 @@ impl Drop for Dock {
 fn serve(
     listener: std::net::TcpListener,
     data_dir: &Path,
+    projection: semantic::ProjectionConfig,
     stop: tokio::sync::oneshot::Receiver<()>,
 ) -> Result<(), dock::server::ServeError> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -115,7 +125,8 @@ fn serve(
             let _ = stop.await;
         };
         // The same job kinds `dock serve` runs: ingestion, recognition, the semantic map.
-        let registry = dock::server::processing_registry(data_dir, config.pool.retry.max_attempts);
+        let attempts = config.pool.retry.max_attempts;
+        let registry = dock::server::processing_registry_with(data_dir, attempts, projection);
         dock::server::serve(listener, config, registry, shutdown).await
     })
 }

@@ -341,7 +341,9 @@ pub fn run(cfg: &DemoConfig) -> Result<Outcome> {
             StageKind::Process => {
                 let d = dock.as_ref().context("processing needs the dock")?;
                 let r = day_run(&out, stage.day)?;
-                wait::wait_processed(&d.api(), r, wait::WaitLimits::for_frames(r.frames))?;
+                let label = format!("process day {}", stage.day);
+                let limits = wait::WaitLimits::for_frames(r.frames);
+                wait::wait_processed(&d.api(), r.dock_id, &label, limits)?;
             }
             StageKind::Results => {
                 let s = store.as_ref().context("the results need the store")?;
@@ -359,7 +361,7 @@ pub fn run(cfg: &DemoConfig) -> Result<Outcome> {
                 let path = cfg.day_dir(stage.day).join("changes.json");
                 std::fs::write(&path, serde_json::to_string_pretty(&changes)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
-                print!("{}", results::render_changes(&changes));
+                print!("{}", results::render_changes(&changes)?);
                 let prev = day_run(&out, stage.day - 1)?;
                 let score = results::score_changes(cfg, prev, r, &changes)?;
                 let path = cfg.day_dir(stage.day).join("changes_score.json");

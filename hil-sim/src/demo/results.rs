@@ -142,22 +142,42 @@ pub fn score_changes(
     run: &DayRun,
     detected: &serde_json::Value,
 ) -> Result<ChangeScore> {
-    let load = |r: &DayRun| {
-        let path = dock::jobs::semantic::run_dir(&cfg.dock_dir(), r.dock_id).join("semantic.json");
-        semantic::SemanticMap::load(&path)
-            .with_context(|| format!("cannot load the semantic map {}", path.display()))
-    };
-    let (before, after) = (load(prev)?, load(run)?);
+    let load = |r: &DayRun| load_semantic(&cfg.dock_dir(), r.dock_id);
     let detected: Changes = serde_json::from_value(detected.clone())
         .context("the dock's changes are not a changes object")?;
-    let truth_before = crate::stock::load_stocking(&cfg.stock_path(prev.day))?;
-    let truth_after = crate::stock::load_stocking(&cfg.stock_path(run.day))?;
+    score_against_stock(
+        &load(prev)?,
+        &load(run)?,
+        &detected,
+        &cfg.stock_path(prev.day),
+        &cfg.stock_path(run.day),
+    )
+}
+
+/// The semantic map the dock in `dock_dir` wrote for its run `dock_id`.
+pub fn load_semantic(dock_dir: &Path, dock_id: i64) -> Result<semantic::SemanticMap> {
+    let path = dock::jobs::semantic::run_dir(dock_dir, dock_id).join("semantic.json");
+    semantic::SemanticMap::load(&path)
+        .with_context(|| format!("cannot load the semantic map {}", path.display()))
+}
+
+/// Scores `detected`, the changes from the map `before` to `after`, against the same comparison
+/// of the two stockings, each taken as a perfect run's map.
+pub fn score_against_stock(
+    before: &semantic::SemanticMap,
+    after: &semantic::SemanticMap,
+    detected: &Changes,
+    stock_before: &Path,
+    stock_after: &Path,
+) -> Result<ChangeScore> {
+    let truth_before = crate::stock::load_stocking(stock_before)?;
+    let truth_after = crate::stock::load_stocking(stock_after)?;
     let truth = changes::compare(
-        &changes::truth_map(&truth_before, &before),
-        &changes::truth_map(&truth_after, &after),
+        &changes::truth_map(&truth_before, before),
+        &changes::truth_map(&truth_after, after),
         &detected.tolerances,
     )?;
-    Ok(changes::score(&detected, &truth))
+    Ok(changes::score(detected, &truth))
 }
 
 /// The change score as the demo prints it.
@@ -192,44 +212,46 @@ pub fn render_change_score(s: &ChangeScore) -> String {
     out
 }
 
-/// The run-to-run changes (C4's `/api/v1/runs/{id}/changes`) one line each: the object's
-/// `changes` array or a bare array, each item's fields as `key=value`.
-pub fn render_changes(v: &serde_json::Value) -> String {
-    let items = v
-        .get("changes")
-        .and_then(serde_json::Value::as_array)
-        .or_else(|| v.as_array());
-    let mut s = String::from("Changes since the previous run:\n");
-    match items {
-        Some(items) if !items.is_empty() => {
-            for item in items {
-                let _ = writeln!(s, "  {}", describe(item));
-            }
-        }
-        Some(_) => s.push_str("  none\n"),
-        None => {
-            let _ = writeln!(s, "  {v}");
-        }
+/// The run-to-run changes (C4's `/api/v1/runs/{id}/changes`) as a table: store-wide rows
+/// ("store") first, then one row per shelf side and department, with lengths before and after,
+/// the change and, for a move, how far.
+pub fn render_changes(v: &serde_json::Value) -> Result<String> {
+    let c: Changes =
+        serde_json::from_value(v.clone()).context("the dock's changes are not a changes object")?;
+    let mut s = format!(
+        "Changes from run {} to run {}:\n",
+        c.before_run, c.after_run
+    );
+    if c.changes.is_empty() {
+        s.push_str("  none\n");
+        return Ok(s);
     }
-    s
-}
-
-fn describe(item: &serde_json::Value) -> String {
-    match item.as_object() {
-        Some(fields) => fields
-            .iter()
-            .map(|(k, v)| match v {
-                serde_json::Value::String(t) => format!("{k}={t}"),
-                serde_json::Value::Number(n) => match n.as_f64() {
-                    Some(x) if n.is_f64() => format!("{k}={x:.2}"),
-                    _ => format!("{k}={n}"),
-                },
-                other => format!("{k}={other}"),
-            })
-            .collect::<Vec<_>>()
-            .join(" "),
-        None => item.to_string(),
+    let _ = writeln!(
+        s,
+        "  {:<14} {:<24} {:<12} {:>8} {:>8} {:>9} {:>8}",
+        "where", "department", "change", "before m", "after m", "change m", "moved m"
+    );
+    for ch in &c.changes {
+        let place = match (ch.shelf, ch.side) {
+            (Some(shelf), Some(side)) => format!("shelf {shelf} side {side}"),
+            _ => "store".to_string(),
+        };
+        let moved = ch
+            .shift_m
+            .map_or_else(|| "-".to_string(), |m| format!("{m:+.2}"));
+        let _ = writeln!(
+            s,
+            "  {:<14} {:<24} {:<12} {:>8.2} {:>8.2} {:>+9.2} {:>8}",
+            place,
+            ch.department_name,
+            ch.kind.as_str(),
+            ch.before_m,
+            ch.after_m,
+            ch.delta_m(),
+            moved
+        );
     }
+    Ok(s)
 }
 
 #[cfg(test)]
@@ -332,19 +354,32 @@ mod tests {
     }
 
     #[test]
-    fn changes_are_one_line_each() {
+    fn changes_read_as_a_table() {
         let v: serde_json::Value = serde_json::from_str(
-            r#"{"run":5,"previous":4,"changes":[
-                {"kind":"grew","department":"Soda","before_m":2.0,"after_m":2.35},
-                {"kind":"appeared","department":"Seasonal Flu","after_m":1.2}]}"#,
+            r#"{"store":"s","before_run":"r1","after_run":"r2",
+                "tolerances":{"length_m":0.15,"shift_m":0.3},
+                "changes":[
+                {"shelf":null,"side":null,"department":"soda","department_name":"Soda",
+                 "kind":"grew","before_m":2.0,"after_m":2.35,"shift_m":null},
+                {"shelf":1,"side":2,"department":"flu","department_name":"Seasonal Flu",
+                 "kind":"moved","before_m":1.2,"after_m":1.2,"shift_m":0.8}]}"#,
         )
         .unwrap();
-        let text = render_changes(&v);
-        assert_eq!(text.lines().count(), 3, "{text}");
-        assert!(text.contains("kind=grew"), "{text}");
-        assert!(text.contains("after_m=2.35"), "{text}");
-        assert!(text.contains("department=Seasonal Flu"), "{text}");
-        let none = render_changes(&serde_json::json!([]));
-        assert!(none.contains("none"), "{none}");
+        let text = render_changes(&v).unwrap();
+        assert_eq!(text.lines().count(), 4, "{text}");
+        assert!(!text.contains("null"), "{text}");
+        assert!(text.contains("run r1 to run r2"), "{text}");
+        let soda = text.lines().find(|l| l.contains("Soda")).unwrap();
+        assert!(soda.trim_start().starts_with("store"), "{text}");
+        assert!(soda.contains("grew") && soda.contains("+0.35"), "{text}");
+        let flu = text.lines().find(|l| l.contains("Seasonal Flu")).unwrap();
+        assert!(
+            flu.contains("shelf 1 side 2") && flu.contains("+0.80"),
+            "{text}"
+        );
+        let none = serde_json::json!({"store":"s","before_run":"a","after_run":"b",
+            "tolerances":{"length_m":0.15,"shift_m":0.3},"changes":[]});
+        assert!(render_changes(&none).unwrap().contains("none"));
+        assert!(render_changes(&serde_json::json!([])).is_err());
     }
 }

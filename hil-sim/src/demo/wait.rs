@@ -3,7 +3,6 @@
 //! carries the dead jobs' reasons.
 
 use super::dock::Api;
-use super::hil::DayRun;
 use super::progress::Bar;
 use anyhow::{Context, Result};
 use serde::Deserialize;
@@ -134,14 +133,19 @@ impl WaitLimits {
     }
 }
 
-/// Polls until `run` is processed.
-pub fn wait_processed(api: &Api, run: &DayRun, limits: WaitLimits) -> Result<RunState> {
+/// Polls until the dock's run `dock_id` is processed; `label` names it on the progress bar.
+pub fn wait_processed(
+    api: &Api,
+    dock_id: i64,
+    label: &str,
+    limits: WaitLimits,
+) -> Result<RunState> {
     let started = Instant::now();
-    let mut bar = Bar::new(&format!("process day {}", run.day), 1, "jobs");
+    let mut bar = Bar::new(label, 1, "jobs");
     loop {
         let s: RunState = api
-            .get(&format!("/api/v1/runs/{}", run.dock_id))
-            .with_context(|| format!("cannot read the status of run {}", run.run_id))?;
+            .get(&format!("/api/v1/runs/{dock_id}"))
+            .with_context(|| format!("cannot read the status of run {dock_id}"))?;
         match phase(&s)? {
             Phase::Processed => {
                 bar.finish("processed");
