@@ -112,7 +112,7 @@ fn run(
     let t = Instant::now();
     let top = match_descriptors(lib, q, params.top_k, matcher)?;
     let t1 = Instant::now();
-    let v = votes(lib, &top, kps);
+    let v = votes(lib, &top, kps, params.calibrated);
     let sizes = lib.mean_template_size();
     let cands = candidates(&v, size, &params.vote, |c| sizes[c as usize])?;
     Ok(Run {

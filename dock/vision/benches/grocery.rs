@@ -2,7 +2,8 @@
 //! library from the 31 Packages iconic images (department = coarse class), every Packages photo
 //! classified by (a) the highest heatmap peak (voting), (b) plain image-level NBNN (least
 //! summed distance) and (c) that peak's soft label weighed by colour, fine and coarse, with exact matching and the approximate (IVF) matcher
-//! side by side on the same descriptors. Env: GROCERY_EVERY (photo stride), GROCERY_MAX_PER,
+//! side by side on the same descriptors (image level: without the library's per-product
+//! calibration), and the approximate matcher with the calibration beside them. Env: GROCERY_EVERY (photo stride), GROCERY_MAX_PER,
 //! GROCERY_BINS (frame bin sizes, comma-separated), GROCERY_SIGMA, GROCERY_TOPK,
 //! GROCERY_MATCHER (the approximate matcher, default `ivf`), GROCERY_COLOUR_SIGMA (colour's σ).
 
@@ -49,13 +50,19 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         lib.ivf().n_lists(),
         t.elapsed().as_secs_f64()
     );
+    print!("{}", discounted(&lib));
     let sizes = lib.mean_template_size();
     let list = std::fs::read_to_string(data.join("train_subset.txt"))?;
-    let matchers = [Matcher::Exact, approx];
-    // Per matcher: vote fine/coarse, NBNN fine/coarse hits, NN seconds, voting seconds.
-    // Per matcher: vote fine/coarse, NBNN fine/coarse, vote with colour fine/coarse hits.
-    let mut hits = [[0usize; 6]; 2];
-    let mut secs = [[0.0f64; 2]; 2];
+    // Image level leaves the calibration off; the approximate matcher also with it, beside.
+    let runs: [(String, bool, Matcher); 3] = [
+        ("exact".into(), params.calibrated, Matcher::Exact),
+        (approx.to_string(), params.calibrated, approx),
+        (format!("{approx} calibrated"), true, approx),
+    ];
+    // Per run: vote fine/coarse, NBNN fine/coarse, vote with colour fine/coarse hits; NN
+    // seconds, voting seconds.
+    let mut hits = [[0usize; 6]; 3];
+    let mut secs = [[0.0f64; 2]; 3];
     let mut same_vote = 0usize;
     let mut n = 0usize;
     let mut sift = 0.0f64;
@@ -77,12 +84,12 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         sift += t0.elapsed().as_secs_f64();
         queries += kps.len();
         n += 1;
-        let mut votes_of = [None, None];
-        for (m, &matcher) in matchers.iter().enumerate() {
+        let mut votes_of = [None; 3];
+        for (m, &(_, calibrated, matcher)) in runs.iter().enumerate() {
             let t1 = Instant::now();
             let top = match_descriptors(&lib, &q, params.top_k, matcher)?;
             let t2 = Instant::now();
-            let v = votes(&lib, &top, &kps);
+            let v = votes(&lib, &top, &kps, calibrated);
             let mut c = candidates(&v, (img.width(), img.height()), &params.vote, |c| {
                 sizes[c as usize]
             })?;
@@ -130,9 +137,9 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         per(queries as f64),
         per(sift)
     );
-    for (m, matcher) in matchers.iter().enumerate() {
+    for (m, (name, _, _)) in runs.iter().enumerate() {
         println!(
-            "{matcher:<7} NN {:.3} s, voting {:.3} s per photo; voting (highest peak) top-1 fine {:.1} %, coarse {:.1} %; plain NBNN top-1 fine {:.1} %, coarse {:.1} %; voting with colour top-1 fine {:.1} %, coarse {:.1} %",
+            "{name:<7} NN {:.3} s, voting {:.3} s per photo; voting (highest peak) top-1 fine {:.1} %, coarse {:.1} %; plain NBNN top-1 fine {:.1} %, coarse {:.1} %; voting with colour top-1 fine {:.1} %, coarse {:.1} %",
             per(secs[m][0]),
             per(secs[m][1]),
             pct(hits[m][0]),
@@ -148,4 +155,19 @@ fn main() -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
         pct(same_vote)
     );
     Ok(())
+}
+
+/// The products the library's calibration discounted, one line.
+fn discounted(lib: &Library) -> String {
+    let d = lib.calibration.discounted();
+    let names: Vec<String> = d
+        .iter()
+        .map(|&(p, w)| format!("{} {:.2}", lib.products[p].name, w))
+        .collect();
+    format!(
+        "calibration: {} of {} products discounted: {}\n",
+        d.len(),
+        lib.products.len(),
+        names.join(", ")
+    )
 }

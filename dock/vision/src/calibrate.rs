@@ -202,8 +202,8 @@ fn scene_maxima(
         probes: DEFAULT_PROBES,
     };
     let top = match_descriptors(lib, data, reading.top_k, matcher)?;
-    // `lib` is not calibrated yet: the null response is the pattern's own.
-    let v = votes(lib, &top, kps);
+    // The null response is the pattern's own, uncalibrated.
+    let v = votes(lib, &top, kps, false);
     let mean = v.iter().map(|v| f64::from(v.weight)).sum::<f64>() / v.len().max(1) as f64;
     if !mean.is_finite() || mean <= 0.0 {
         return Ok(Vec::new());

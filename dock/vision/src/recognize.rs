@@ -81,6 +81,12 @@ pub struct Params {
     /// template before that class loses most of its probability (weight exp(−d²/2σ²));
     /// 0 turns colour off. [`DEFAULT_COLOUR_SIGMA`].
     pub colour_sigma: f32,
+    /// Weigh each product's votes by the library's calibration ([`crate::calibrate`]): it
+    /// evens out how products' peaks rise where they are absent, which is what a frame's ε
+    /// decides on. Image-level classification ([`image_level`]) has no ε, only the strongest
+    /// class of a photo known to hold one product, and leaves it off: on the Grocery Store
+    /// photos it cost 1–2 points of top-1 (`cargo bench -p vision --bench grocery`).
+    pub calibrated: bool,
 }
 
 /// Measured on the model store's frames (docs/recognition-accuracy.md): where a variant's
@@ -125,6 +131,7 @@ impl Default for Params {
             min_peak_ratio: FRAME_MIN_PEAK_RATIO,
             matcher: Matcher::default(),
             colour_sigma: DEFAULT_COLOUR_SIGMA,
+            calibrated: true,
         }
     }
 }
@@ -168,8 +175,9 @@ pub fn describe(
     Ok((data, kps))
 }
 
-/// Hough votes of frame descriptors from their matches (`top`, one row per keypoint).
-pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
+/// Hough votes of frame descriptors from their matches (`top`, one row per keypoint), each
+/// weighed by its product's calibrated weight when `calibrated`.
+pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint], calibrated: bool) -> Vec<Vote> {
     let mut out = Vec::with_capacity(keypoints.len() * top.k);
     for (q, kp) in keypoints.iter().enumerate() {
         let bg = top.background[q];
@@ -179,12 +187,16 @@ pub fn votes(lib: &Library, top: &TopK, keypoints: &[Keypoint]) -> Vec<Vote> {
             }
             let i = m.index as usize;
             let t = &lib.templates[lib.template_of[i] as usize];
-            let calibrated = lib.calibration.vote_weight[m.class as usize];
+            let factor = if calibrated {
+                lib.calibration.vote_weight[m.class as usize]
+            } else {
+                1.0
+            };
             let ratio = kp.scale / lib.scale[i];
             let dx = (t.width as f32 / 2.0 - lib.x[i]) * ratio;
             let dy = (t.height as f32 / 2.0 - lib.y[i]) * ratio;
             // With fewer than k + 1 products there is no background: vote by closeness alone.
-            let weight = calibrated
+            let weight = factor
                 * if bg.is_finite() {
                     bg - m.dist
                 } else {
@@ -224,7 +236,7 @@ pub fn recognize_frame(
 ) -> Result<Vec<Candidate>, RecognizeError> {
     let (data, kps) = describe(img, params.step, &params.bin_sizes)?;
     let top = match_descriptors(lib, &data, params.top_k, params.matcher)?;
-    let v = votes(lib, &top, &kps);
+    let v = votes(lib, &top, &kps, params.calibrated);
     let sizes = lib.mean_template_size();
     let mean_weight = v.iter().map(|v| f64::from(v.weight)).sum::<f64>() / v.len().max(1) as f64;
     let vote = VoteParams {
@@ -294,6 +306,7 @@ fn weigh_one(lib: &Library, img: &RgbImage, c: &mut Candidate, two_var: f32) {
 pub fn image_level(params: &Params) -> Params {
     Params {
         min_peak_ratio: 0.0,
+        calibrated: false,
         vote: VoteParams {
             margin: 0.0,
             ..params.vote.clone()

@@ -167,3 +167,29 @@ fn drive_case(args: &SweepArgs, dir: &Path, store: StoreSize, seed: u64) -> Resu
     let ids: Vec<i64> = outcome.runs.iter().map(|r| r.dock_id).collect();
     report::Case::read(dir, store, seed, &ids, &cfg.dock_dir())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn seeds_are_a_range_or_a_list() {
+        assert_eq!(parse_seeds("101-104").unwrap(), vec![101, 102, 103, 104]);
+        assert_eq!(parse_seeds("4711, 9876").unwrap(), vec![4711, 9876]);
+        assert_eq!(parse_seeds("7").unwrap(), vec![7]);
+        for bad in ["", "5-3", "a-b", "1,,2", "1-"] {
+            let err = parse_seeds(bad).unwrap_err().to_string();
+            assert!(err.contains("--seeds"), "{bad}: {err}");
+        }
+    }
+
+    #[test]
+    fn cases_live_under_their_store_and_seed() {
+        assert_eq!(
+            case_dir(Path::new("/s"), StoreSize::Aisle, 3),
+            Path::new("/s/aisle-3")
+        );
+        assert_eq!(StoreSize::Aisle.catalogue(), (500, 8));
+        assert_eq!(StoreSize::Model.catalogue(), (64, 6));
+    }
+}
