@@ -656,47 +656,7 @@ mod tests {
     }
 
     #[test]
-    fn a_box_the_wrong_size_for_its_product_at_the_faces_depth_is_refused() {
-        let (camera, det) = frame_centre();
-        let laser = Pose2::default();
-        let robot = Pose2::new(3.0, 0.8, 0.0);
-        let (ranges, view) = scene(robot, laser, false);
-        let view = ScanView {
-            ranges: &ranges,
-            ..view
-        };
-        let cfg = ProjectionConfig::default();
-        let first = project_detection(&det, &camera, laser, &view, robot, &[side()], &cfg).unwrap();
-        // The face's depth along the optical axis, from the placed point and the mount.
-        let cam = robot.transform_point(Point2::new(camera.mount.x, camera.mount.y));
-        let depth = cam.dist(Point2::new(first.point[0], first.point[1]));
-        let k = &camera.intrinsics;
-        // A 0.2 × 0.3 m product fills 0.2·fx/depth × 0.3·fy/depth pixels there.
-        let with_box = |factor: f64| ImageDetection {
-            size: Some(SizeEvidence {
-                box_px: [factor * 0.2 * k.fx / depth, factor * 0.3 * k.fy / depth],
-                product_m: [0.2, 0.3],
-            }),
-            ..det.clone()
-        };
-        let run = |d: &ImageDetection| {
-            project_detection(d, &camera, laser, &view, robot, &[side()], &cfg)
-        };
-        for ok in [1.0, 1.4, 0.7] {
-            assert!(run(&with_box(ok)).is_ok(), "{ok}");
-        }
-        for bad in [1.6, 0.6, 3.0] {
-            match run(&with_box(bad)) {
-                Err(ProjectError::WrongSize { ratio }) => {
-                    assert!((ratio - bad).abs() < 0.02, "{bad}: {ratio}")
-                }
-                other => panic!("{bad}: {other:?}"),
-            }
-        }
-    }
-
-    #[test]
-    fn bad_input_and_faraway_faces_are_errors() {
+    fn bad_input_faraway_faces_and_wrong_sizes_are_errors() {
         let (camera, det) = frame_centre();
         let laser = Pose2::default();
         let robot = Pose2::new(3.0, 0.8, 0.0);
@@ -710,6 +670,31 @@ mod tests {
             project_detection(d, &camera, laser, v, robot, sides, &cfg)
         };
         assert!(run(&det, &[side()], &view).is_ok());
+        // A box the wrong size for its product at the face's depth.
+        let first = project_detection(&det, &camera, laser, &view, robot, &[side()], &cfg).unwrap();
+        // The face's depth along the optical axis, from the placed point and the mount.
+        let cam = robot.transform_point(Point2::new(camera.mount.x, camera.mount.y));
+        let depth = cam.dist(Point2::new(first.point[0], first.point[1]));
+        let k = &camera.intrinsics;
+        // A 0.2 × 0.3 m product fills 0.2·fx/depth × 0.3·fy/depth pixels there.
+        let with_box = |factor: f64| ImageDetection {
+            size: Some(SizeEvidence {
+                box_px: [factor * 0.2 * k.fx / depth, factor * 0.3 * k.fy / depth],
+                product_m: [0.2, 0.3],
+            }),
+            ..det.clone()
+        };
+        for ok in [1.0, 1.4, 0.7] {
+            assert!(run(&with_box(ok), &[side()], &view).is_ok(), "{ok}");
+        }
+        for bad in [1.6, 0.6, 3.0] {
+            match run(&with_box(bad), &[side()], &view) {
+                Err(ProjectError::WrongSize { ratio }) => {
+                    assert!((ratio - bad).abs() < 0.02, "{bad}: {ratio}")
+                }
+                other => panic!("{bad}: {other:?}"),
+            }
+        }
         // A cut product's centre just below the frame still projects, lower than the edge.
         let at = |v: f64| {
             let d = ImageDetection { v, ..det.clone() };
