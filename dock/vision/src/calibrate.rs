@@ -8,9 +8,9 @@
 //! rises wherever there are products, and its peaks win on shelves where it is not stocked. The
 //! library cannot know which frames hold a product, but it can show the matcher shelves it
 //! knows the content of: scenes of other products' templates standing on shelf boards with
-//! price rails, in front of a back panel, at the frame scales the tour sees. Each product's
-//! highest heatmap value in scenes that do not hold it, in units of the scene's mean vote weight
-//! (the unit the frame's ε is in), is its null response. Products whose null response is above
+//! price rails, in front of a back panel, at the frame scales the tour sees. A product's heatmap
+//! maxima where other products stand and along the boards, in units of the scene's mean vote
+//! weight (the unit the frame's ε is in), give its null response (a high quantile of them). Products whose null response is above
 //! the library's median have their votes weighted by median ÷ theirs, so that a peak of the
 //! same height means the same evidence whatever the package's pattern.
 
@@ -35,12 +35,12 @@ pub struct CalibrationParams {
     /// and the tour's frames both resolve about 1150 px per metre of face at the tour's 0.47 m,
     /// and the robot's distance to the face varies by about a fifth either way.
     pub scale: (f32, f32),
-    /// Which of a product's null responses (sorted ascending, as a fraction) is its level: a
-    /// high one, since a product that fires in one scene in ten fires on a drive every few
-    /// metres.
+    /// Which of a product's null responses (sorted ascending, as a fraction) is its level: high,
+    /// so that a pattern firing on a quarter of the shelf counts, yet below the few regions
+    /// where one of its look-alike siblings stands (their likeness is colour's to settle).
     pub quantile: f32,
-    /// Products a scene's matching must leave out to count a product absent: scenes hold at
-    /// most this fraction of the library's products.
+    /// Scenes hold at most this fraction of the library's products, so that each product is
+    /// absent from most of them.
     pub max_share: f32,
     pub seed: u64,
 }
@@ -62,8 +62,8 @@ impl Default for CalibrationParams {
 /// What calibration found: per product, its null response and the weight its votes get.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Calibration {
-    /// Per product: the `quantile` of its heatmap maxima over scenes without it, in mean vote
-    /// weights; `None` when too few scenes left it out to say.
+    /// Per product: the `quantile` of its heatmap maxima over the regions of other products and
+    /// of the boards, in mean vote weights; `None` when too few regions were read to say.
     pub null_response: Vec<Option<f32>>,
     /// The median of the known null responses: the level every product is brought down to.
     pub reference: f32,
@@ -215,15 +215,15 @@ fn scene_maxima(
         .collect())
 }
 
-/// Scenes that left a product out fewer times than this say nothing of it.
-const MIN_ABSENT_SCENES: usize = 4;
+/// Fewer regions than this say nothing of a product.
+const MIN_REGIONS: usize = 4;
 
 /// The weights from each product's null responses.
 fn from_responses(mut responses: Vec<Vec<f32>>, params: &CalibrationParams) -> Calibration {
     let null_response: Vec<Option<f32>> = responses
         .iter_mut()
         .map(|r| {
-            if r.len() < MIN_ABSENT_SCENES {
+            if r.len() < MIN_REGIONS {
                 return None;
             }
             r.sort_by(f32::total_cmp);
@@ -483,7 +483,7 @@ mod tests {
         assert_eq!(c.vote_weight[0], 1.0);
         assert_eq!(c.vote_weight[1], 1.0);
         assert!((c.vote_weight[2] - 30.0 / 140.0).abs() < 1e-6);
-        assert_eq!(c.vote_weight[3], 1.0, "too few scenes: left alone");
+        assert_eq!(c.vote_weight[3], 1.0, "too few regions: left alone");
         assert_eq!(c.discounted(), vec![(2, 30.0 / 140.0)]);
     }
 
