@@ -268,8 +268,9 @@ impl Grid {
     }
 }
 
-/// The usable votes (positive, finite weight) grouped by class, classes ascending.
-fn by_class(votes: &[Vote]) -> Vec<Vec<Vote>> {
+/// The usable votes (positive, finite weight) sorted by class, so that `chunk_by` on the class
+/// gives each class's votes, classes ascending.
+fn by_class(votes: &[Vote]) -> Vec<Vote> {
     let mut sorted: Vec<Vote> = votes
         .iter()
         .copied()
@@ -277,9 +278,11 @@ fn by_class(votes: &[Vote]) -> Vec<Vec<Vote>> {
         .collect();
     sorted.sort_by_key(|v| v.class);
     sorted
-        .chunk_by(|a, b| a.class == b.class)
-        .map(<[Vote]>::to_vec)
-        .collect()
+}
+
+/// Each class's votes in `sorted` (from [`by_class`]).
+fn groups(sorted: &[Vote]) -> Vec<&[Vote]> {
+    sorted.chunk_by(|a, b| a.class == b.class).collect()
 }
 
 /// Each voted class's highest heatmap value inside each of `regions` (x, y, width, height in
@@ -293,7 +296,8 @@ pub fn region_maxima(
 ) -> Result<Vec<(u32, Vec<f32>)>, VoteError> {
     let grid = Grid::new(frame, params)?;
     let cells: Vec<[usize; 4]> = regions.iter().map(|r| grid.cells_of(r, params)).collect();
-    Ok(by_class(votes)
+    let sorted = by_class(votes);
+    Ok(groups(&sorted)
         .par_iter()
         .map(|group| {
             let map = grid.heatmap(group, params);
@@ -333,7 +337,8 @@ where
     F: Fn(u32) -> (f32, f32) + Sync,
 {
     let grid = Grid::new(frame, params)?;
-    let groups = by_class(votes);
+    let sorted = by_class(votes);
+    let groups = groups(&sorted);
     let same = params.same_product_fraction;
     let (mx, my) = (grid.mx, grid.my);
     let mut peaks: Vec<Peak> = groups
