@@ -8,6 +8,7 @@ pub mod control;
 pub mod devices;
 pub mod laser;
 pub mod localize;
+pub mod mapping;
 pub mod navigate;
 pub mod plan;
 pub mod runlog;

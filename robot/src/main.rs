@@ -48,6 +48,8 @@ enum Command {
 enum MapCommand {
     /// Write a synthetic drugstore map (ROS PGM + YAML) and its ground-truth shelves.
     Synth(robot::cmd::synth::Args),
+    /// Ray-cast a ROS map from a CARMEN log's scans at the poses their lines carry.
+    FromLog(robot::cmd::map_from_log::Args),
 }
 
 fn main() -> Result<()> {
@@ -55,6 +57,9 @@ fn main() -> Result<()> {
         Command::Map {
             command: MapCommand::Synth(a),
         } => robot::cmd::synth::run(a),
+        Command::Map {
+            command: MapCommand::FromLog(a),
+        } => robot::cmd::map_from_log::run(a),
         Command::Plan(a) => robot::cmd::plan::run(a),
         Command::Solve(a) => robot::cmd::solve::run(a),
         Command::Probe(a) => robot::cmd::probe::run(a),

@@ -2,7 +2,7 @@
 //! odometry, global localization, kidnapping, gating, KLD-sampling and determinism.
 
 use robot::localize::drive::{connect, pixel_waypoints, Drive, DriveParams, Errors, Frame};
-use robot::localize::{Amcl, AmclParams};
+use robot::localize::{Amcl, AmclParams, ScanMatchParams};
 use shared::geometry::{Point2, Pose2};
 use shared::map::{Cell, OccupancyGrid};
 use shared::map_io::load_ros_map;
@@ -150,11 +150,17 @@ fn the_odometry_scale_is_learnt_from_the_corrections() {
             along_track_bias(&pairs[pairs.len() / 2..]),
         )
     };
+    // Without the scan matcher, as the control loop runs: matching corrects each step's
+    // length itself, which is what the scale is learnt from.
+    let loop_params = AmclParams {
+        scan_match: ScanMatchParams::off(),
+        ..AmclParams::default()
+    };
     let (fixed_scale, fixed_bias) = tracked(AmclParams {
         odom_scale_gain: 0.0,
-        ..AmclParams::default()
+        ..loop_params.clone()
     });
-    let (scale, bias) = tracked(AmclParams::default());
+    let (scale, bias) = tracked(loop_params);
     println!("scale {scale:.4}, along-track bias {bias:.4} m (uncalibrated {fixed_bias:.4} m)");
     assert_eq!(fixed_scale, 1.0);
     // Measured: 0.991 after the 25 m, the bias 1.85 → 1.31 cm; the corrections AMCL makes
@@ -172,7 +178,7 @@ fn global_localization_converges_in_a_distinctive_room() {
     let frames: Vec<Frame> = Drive::new(&grid, &room_loop(), DriveParams::default(), 2).collect();
     let params = AmclParams {
         max_particles: 6000,
-        ..AmclParams::default()
+        ..AmclParams::global()
     };
     let mut amcl = Amcl::new(&grid, params, 4).expect("filter");
     amcl.init_global();
@@ -217,13 +223,9 @@ fn recovers_from_kidnapping() {
     let mut errors = Vec::new();
     for recovery in [true, false] {
         let params = if recovery {
-            AmclParams::default()
+            AmclParams::global()
         } else {
-            AmclParams {
-                recovery_alpha_slow: 0.0,
-                recovery_alpha_fast: 0.0,
-                ..AmclParams::default()
-            }
+            AmclParams::default()
         };
         let mut amcl = Amcl::new(&grid, params, 8).expect("filter");
         amcl.init_pose(first[0].truth, near_cov(0.05, 0.02));

@@ -6,7 +6,7 @@ use hil_sim::run::score::truth_at;
 use hil_sim::run::{run, RunConfig, Transport};
 use robot::cmd::localize::{localize_log, Start};
 use robot::control::step::ControlConfig;
-use robot::localize::carmen::read_log;
+use robot::localize::carmen::{read_log, scans_with_odometry, OdometrySource};
 use robot::synth::{generate, SynthParams};
 use shared::geometry::{wrap_angle, Pose2};
 
@@ -34,10 +34,15 @@ fn offline_localization_of_a_simulated_run_tracks_the_truth() {
     run(&cfg).unwrap();
 
     let events = read_log(std::io::BufReader::new(std::fs::File::open(&log).unwrap())).unwrap();
+    let scans: Vec<_> = scans_with_odometry(&events, OdometrySource::Flaser)
+        .unwrap()
+        .into_iter()
+        .map(|s| s.record)
+        .collect();
     let tour = robot::control::tour_file::read_tour(&cfg.out.join("plan/tour.json")).unwrap();
     let rows = localize_log(
         &store.grid,
-        &events,
+        &scans,
         Start::Pose(tour.dock),
         ControlConfig::default().amcl,
         5,

@@ -1,12 +1,13 @@
 //! `robot localize`: run the localizer offline over a CARMEN log and write the pose at every
 //! scan.
 
-use crate::localize::carmen::{read_log, LogEvent};
+use crate::localize::carmen::{read_log_file, scans_with_odometry, OdometrySource, ScanRecord};
+use crate::localize::track_error::TrackError;
 use crate::localize::{Amcl, AmclParams, PoseEstimate};
 use anyhow::{bail, Context, Result};
 use shared::geometry::Pose2;
 use shared::map::OccupancyGrid;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufWriter, Write};
 use std::path::PathBuf;
 
 /// Command-line arguments.
@@ -15,9 +16,18 @@ pub struct Args {
     /// The map (ROS map_server YAML).
     #[arg(long)]
     pub map: PathBuf,
-    /// The log: FLASER / ROBOTLASER1 scans with their odometry (ODOM lines are not needed).
+    /// The log (plain or gzip): FLASER / ROBOTLASER1 scans, and ODOM lines where the
+    /// odometry comes from them.
     #[arg(long)]
     pub carmen: PathBuf,
+    /// Where the odometry is: `flaser` for raw logs (the scan lines' robot pose),
+    /// `odom-increments` for GMapping-corrected logs (rebuilt from the ODOM lines).
+    #[arg(long, value_enum, default_value_t = OdometrySource::Flaser)]
+    pub odometry: OdometrySource,
+    /// Compare every estimate with the pose the scan's line logged (a corrected log's
+    /// reference; needs `--odometry odom-increments`) and print the errors.
+    #[arg(long)]
+    pub truth: bool,
     /// Start near this map pose, X,Y,YAW (m, m, rad). Without it (and without --global) the
     /// filter starts at the first scan's odometry pose, i.e. the odometry frame is taken as
     /// the map frame at the start.
@@ -69,21 +79,17 @@ pub struct PoseRow {
     pub estimate: PoseEstimate,
 }
 
-/// Runs the filter over the scans of `events` (in order) and returns the estimate at each:
-/// the pose carried by odometry to the scan, the covariance and particle count of the last
-/// update. The laser's mounting is taken from the first scan.
+/// Runs the filter over `scans` (in order) and returns the estimate at each: the pose carried
+/// by odometry to the scan, the covariance and particle count of the last update. The laser's
+/// mounting is taken from the first scan.
 pub fn localize_log(
     grid: &OccupancyGrid,
-    events: &[LogEvent],
+    scans: &[ScanRecord],
     start: Start,
     params: AmclParams,
     seed: u64,
 ) -> Result<Vec<PoseRow>> {
-    let mut scans = events.iter().filter_map(|e| match e {
-        LogEvent::Scan(s) => Some(s),
-        LogEvent::Odom(_) => None,
-    });
-    let Some(first) = scans.next() else {
+    let Some(first) = scans.first() else {
         bail!("the log has no laser scan");
     };
     let params = AmclParams {
@@ -101,8 +107,8 @@ pub fn localize_log(
         Start::Pose(p) => amcl.init_pose(p, cov),
         Start::Global => amcl.init_global(),
     }
-    let mut rows = Vec::new();
-    for s in std::iter::once(first).chain(scans) {
+    let mut rows = Vec::with_capacity(scans.len());
+    for s in scans {
         amcl.update(s.odom, &s.scan);
         let estimate = PoseEstimate {
             pose: amcl.predict(s.odom),
@@ -114,6 +120,16 @@ pub fn localize_log(
         });
     }
     Ok(rows)
+}
+
+/// The odometry alone, started at `start`: each scan's odometry moved so the first one sits
+/// at `start`.
+pub fn dead_reckoning(scans: &[ScanRecord], start: Pose2) -> Vec<Pose2> {
+    let Some(first) = scans.first() else {
+        return Vec::new();
+    };
+    let to_start = start.compose(first.odom.inverse());
+    scans.iter().map(|s| to_start.compose(s.odom)).collect()
 }
 
 /// Writes the rows as `t x y yaw cov_xx cov_yy cov_yawyaw particles`, tab-separated.
@@ -131,18 +147,31 @@ pub fn write_rows<W: Write>(out: &mut W, rows: &[PoseRow]) -> std::io::Result<()
 
 /// Runs the command.
 pub fn run(args: Args) -> Result<()> {
+    if args.truth && args.odometry != OdometrySource::OdomIncrements {
+        bail!(
+            "--truth compares with a corrected log's poses, which only a log read with \
+             --odometry odom-increments has apart from its odometry"
+        );
+    }
     let map = shared::map_io::load_ros_map(&args.map)
         .with_context(|| format!("{}: cannot load the map", args.map.display()))?;
-    let file = std::fs::File::open(&args.carmen)
-        .with_context(|| format!("{}: cannot open", args.carmen.display()))?;
-    let events = read_log(BufReader::new(file))
+    let events = read_log_file(&args.carmen)
         .with_context(|| format!("{}: bad CARMEN log", args.carmen.display()))?;
+    let logged = scans_with_odometry(&events, args.odometry)
+        .with_context(|| format!("{}: no odometry to localize with", args.carmen.display()))?;
+    let (scans, reference): (Vec<ScanRecord>, Vec<Pose2>) =
+        logged.into_iter().map(|s| (s.record, s.logged)).unzip();
     let start = match (args.init, args.global) {
         (Some(p), _) => Start::Pose(p),
         (None, true) => Start::Global,
         (None, false) => Start::FirstOdometry,
     };
-    let rows = localize_log(&map.grid, &events, start, AmclParams::default(), args.seed)?;
+    let params = if args.global {
+        AmclParams::global()
+    } else {
+        AmclParams::default()
+    };
+    let rows = localize_log(&map.grid, &scans, start, params, args.seed)?;
     let file = std::fs::File::create(&args.out)
         .with_context(|| format!("{}: cannot create", args.out.display()))?;
     let mut out = BufWriter::new(file);
@@ -160,6 +189,16 @@ pub fn run(args: Args) -> Result<()> {
             p.theta,
             last.t_s
         );
+    }
+    if args.truth {
+        let estimates: Vec<Pose2> = rows.iter().map(|r| r.estimate.pose).collect();
+        let start = args.init.unwrap_or(reference[0]);
+        if let Some(e) = TrackError::between(&estimates, &reference) {
+            println!("filter against the reference:    {}", e.summary());
+        }
+        if let Some(e) = TrackError::between(&dead_reckoning(&scans, start), &reference) {
+            println!("odometry alone from the start:   {}", e.summary());
+        }
     }
     Ok(())
 }

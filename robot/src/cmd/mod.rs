@@ -3,6 +3,7 @@
 pub mod drive;
 pub mod localize;
 pub mod log;
+pub mod map_from_log;
 pub mod plan;
 pub mod probe;
 pub mod replay;

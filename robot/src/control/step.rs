@@ -10,7 +10,7 @@ use super::follow::{FollowEvent, FollowParams, Follower, Leg};
 use crate::devices::odometry::{Odometry, WheelGeometry};
 use crate::devices::{EncoderCounts, WheelSpeeds};
 use crate::laser::LaserScan;
-use crate::localize::{Amcl, AmclError, AmclParams};
+use crate::localize::{Amcl, AmclError, AmclParams, ScanMatchParams};
 use crate::navigate::avoid::{Hl, HlParams, ShelfSide, Twist};
 use crate::navigate::detour::{Detour, DetourParams};
 use shared::geometry::{wrap_angle, Point2, Pose2};
@@ -57,13 +57,11 @@ impl Default for ControlConfig {
                 stop_distance_m: ROBOT_RADIUS_M + 0.6 * AVOID_MARGIN_M,
                 ..HlParams::default()
             },
-            // The tour starts at the dock with a known pose, so random-particle recovery stays off:
-            // measured in the simulated store, a shopper filling the scan made the injected
-            // particles win and the estimate jump metres (ROS1 amcl ships with it off too).
+            // The scan matcher's cost inside the 40 Hz loop is not measured yet (cycle_cost
+            // bench), so the loop runs the filter without it.
             amcl: AmclParams {
                 laser_pose,
-                recovery_alpha_slow: 0.0,
-                recovery_alpha_fast: 0.0,
+                scan_match: ScanMatchParams::off(),
                 ..AmclParams::default()
             },
             detour: DetourParams::default(),

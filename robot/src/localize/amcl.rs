@@ -5,6 +5,7 @@
 use super::field::LikelihoodField;
 use super::kld::{required_particles, BinCounter};
 use super::motion::{sin_cos, standard_normals, wrap_near, OdometryMotion};
+use super::scan_match::Matcher;
 use super::{AmclError, AmclParams, BeamCombination, PoseEstimate};
 use crate::laser::LaserScan;
 use rand::{Rng, SeedableRng};
@@ -73,6 +74,8 @@ pub struct Amcl {
     /// Scale applied to odometry translation ([`AmclParams::odom_scale_gain`]); kept across
     /// re-initialisations, as it belongs to the wheels and the floor.
     odom_scale: f64,
+    /// Scratch of the scan matcher ([`AmclParams::scan_match`]).
+    matcher: Matcher,
 }
 
 impl Amcl {
@@ -132,6 +135,7 @@ impl Amcl {
                 particles: 0,
             },
             odom_scale: 1.0,
+            matcher: Matcher::default(),
             params,
         };
         amcl.init_global();
@@ -174,9 +178,10 @@ impl Amcl {
     /// the filter actually updated (gating passed). The first scan after an initialisation
     /// always updates (with no motion).
     pub fn update(&mut self, odom: Pose2, scan: &LaserScan) -> bool {
-        // The estimate odometry alone would give, and the odometry step, for calibration.
-        let (predicted, step) = match self.last_odom {
-            None => (None, Pose2::default()),
+        // The estimate odometry alone would give, and the odometry step, for calibration;
+        // and where the scan matcher put the robot instead.
+        let (predicted, matched, step) = match self.last_odom {
+            None => (None, None, Pose2::default()),
             Some(last) => {
                 let step = last.inverse().compose(odom);
                 let moved = step.x.hypot(step.y) >= self.params.update_min_d
@@ -186,14 +191,21 @@ impl Amcl {
                 }
                 let mut m = OdometryMotion::between(last, odom);
                 m.trans *= self.odom_scale;
+                let predicted = self.estimate.pose.compose(self.scaled(step));
+                let matched = self.match_scan(scan, predicted, step);
+                if let Some(target) = matched {
+                    m = OdometryMotion::between(self.estimate.pose, target);
+                }
                 self.apply_motion(&m);
-                (Some(self.estimate.pose.compose(self.scaled(step))), step)
+                (Some(predicted), matched, step)
             }
         };
         self.last_odom = Some(odom);
         let cov = &self.estimate.cov;
         let converged = cov[0][0] + cov[1][1] < CALIBRATE_MAX_VAR_M2;
-        let judge_from = predicted.filter(|_| converged && self.params.unmapped_beam_m > 0.0);
+        let judge_from = matched
+            .or(predicted)
+            .filter(|_| converged && self.params.unmapped_beam_m > 0.0);
         let beams = self.prepare_beams(scan, judge_from);
         if beams > 0 {
             self.weigh(beams);
@@ -228,6 +240,29 @@ impl Amcl {
                 .compose(self.scaled(last.inverse().compose(odom))),
             None => self.estimate.pose,
         }
+    }
+
+    /// Where the scan fits the map best near `predicted` (the estimate moved by the odometry
+    /// `step`), when matching is on and the filter knows roughly where it is (a spread-out
+    /// belief has no single prediction to search around).
+    fn match_scan(&mut self, scan: &LaserScan, predicted: Pose2, step: Pose2) -> Option<Pose2> {
+        let p = &self.params;
+        let cov = &self.estimate.cov;
+        if p.scan_match.beams == 0 || cov[0][0] + cov[1][1] > MATCH_MAX_VAR_M2 {
+            return None;
+        }
+        let max_range = scan.range_max_m.min(p.laser_max_range);
+        let beams = self.matcher.prepare(
+            scan,
+            p.laser_pose,
+            max_range,
+            self.field.inv_res(),
+            p.scan_match.beams,
+        );
+        (beams > 0).then(|| {
+            self.matcher
+                .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
+        })
     }
 
     /// The scale the filter applies to odometry translation.
@@ -599,6 +634,11 @@ const CALIBRATE_MAX_TURN: f64 = 0.05;
 /// ... and whose along-track correction is less than this (m): a bigger one is a jump.
 const CALIBRATE_MAX_JUMP_M: f64 = 0.05;
 
+/// The scan matcher runs while the belief's position variance (x + y) is below this: 0.5 m
+/// standard deviation on each axis, twice the spread of a start set by hand
+/// ([`crate::cmd::localize::INIT_STD_XY_M`]).
+const MATCH_MAX_VAR_M2: f64 = 0.5;
+
 fn check(p: &AmclParams) -> Result<(), AmclError> {
     let bad = |name: &'static str, msg: &str| {
         Err(AmclError::BadParameter {
@@ -670,6 +710,7 @@ fn check(p: &AmclParams) -> Result<(), AmclError> {
     if !(non_negative(p.unmapped_max_fraction) && p.unmapped_max_fraction <= 1.0) {
         return bad("unmapped_max_fraction", "must be in [0, 1]");
     }
+    p.scan_match.check().or_else(|msg| bad("scan_match", msg))?;
     let lp = p.laser_pose;
     if !(lp.x.is_finite() && lp.y.is_finite() && lp.theta.is_finite()) {
         return bad("laser_pose", "must be finite");

@@ -14,8 +14,11 @@ pub mod drive;
 mod field;
 mod kld;
 pub mod motion;
+mod scan_match;
+pub mod track_error;
 
 pub use amcl::Amcl;
+pub use scan_match::ScanMatchParams;
 
 use shared::geometry::Pose2;
 
@@ -64,7 +67,12 @@ pub struct AmclParams {
     /// Resample every this many updates.
     pub resample_interval: u32,
     /// Augmented MCL's averaging rates of the measurement likelihood; random particles are
-    /// injected while the fast average is below the slow one. Either at 0 turns recovery off.
+    /// injected while the fast average is below the slow one. Either at 0 turns recovery off,
+    /// the default: people around the robot drag the fit down as a lost robot's does, and an
+    /// injected particle that happens to fit the scan better elsewhere takes the estimate
+    /// metres away (in the simulated store a shopper filling the scan; on the shared museum
+    /// log, FHW, a turn in place among visitors, from 0.2 m error to 30 m). ROS1 amcl ships
+    /// with it off too.
     pub recovery_alpha_slow: f64,
     pub recovery_alpha_fast: f64,
     /// The laser in the robot base frame.
@@ -98,6 +106,10 @@ pub struct AmclParams {
     /// that had settled 0.1–0.2 m off stayed there (`recovers_from_kidnapping`): the beams
     /// that said so were the ones left out.
     pub unmapped_max_fraction: f64,
+    /// Scan-to-map matching of each odometry step before the motion model
+    /// ([`ScanMatchParams`]); logs recorded without it replay without it.
+    #[serde(default = "ScanMatchParams::off")]
+    pub scan_match: ScanMatchParams,
 }
 
 impl Default for AmclParams {
@@ -117,8 +129,8 @@ impl Default for AmclParams {
             update_min_d: 0.05,
             update_min_a: 0.05,
             resample_interval: 1,
-            recovery_alpha_slow: 0.001,
-            recovery_alpha_fast: 0.1,
+            recovery_alpha_slow: 0.0,
+            recovery_alpha_fast: 0.0,
             laser_pose: Pose2::new(0.20, 0.0, 0.0),
             beam_combination: BeamCombination::LogProduct,
             beam_exponent: 0.1,
@@ -126,6 +138,21 @@ impl Default for AmclParams {
             odom_scale_limit: 0.05,
             unmapped_beam_m: 0.15,
             unmapped_max_fraction: 0.25,
+            scan_match: ScanMatchParams::default(),
+        }
+    }
+}
+
+impl AmclParams {
+    /// The defaults with random-particle recovery on (the rates the ROS docs suggest), for a
+    /// filter that does not know where it starts: during global localization the set can
+    /// settle on a place that only looks like the right one, and only injected particles find
+    /// the right one again (`global_localization_converges_in_a_distinctive_room`).
+    pub fn global() -> Self {
+        Self {
+            recovery_alpha_slow: 0.001,
+            recovery_alpha_fast: 0.1,
+            ..Self::default()
         }
     }
 }
