@@ -5,25 +5,37 @@
 //! rebuilt from the ODOM increments, and the filter run with the defaults from the first
 //! corrected pose (five seeds, the worst of each figure printed) and globally (five seeds: the
 //! scan after which the error stays within 0.3 m, or "never"), beside odometry alone.
+//!
+//! The reference is GMapping's estimate, not the truth. To tell the filter's error from the
+//! reference's, every 20th scan is left out of a map built from all the others, and the scan
+//! matcher finds where that scan fits this map best near its reference pose: the median
+//! distance ("reference vs its scans") is how far the reference disagrees with its own map,
+//! a floor under any filter's median error measured against it.
 
 use robot::cmd::localize::{dead_reckoning, localize_log, Start};
 use robot::localize::carmen::{read_log_file, scans_with_odometry, OdometrySource, ScanRecord};
 use robot::localize::track_error::TrackError;
-use robot::localize::AmclParams;
+use robot::localize::{Amcl, AmclParams};
 use robot::mapping::{map_from_scans, RaycastParams};
 use shared::geometry::Pose2;
 use std::path::PathBuf;
 
 const LOGS: [&str; 5] = ["aces", "belgioioso", "csail", "fhw", "freiburg-101"];
 const SEEDS: u64 = 5;
+/// Every this many scans one is left out to measure the reference's own disagreement.
+const LEAVE_OUT_EVERY: usize = 20;
 /// Global localization has converged once the error stays within this.
 const CONVERGED_M: f64 = 0.3;
 
 fn main() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/laserlogs");
     println!(
-        "{:<13} {:>6} | from the first pose, worst of {SEEDS} seeds: {:>7} {:>7} {:>7} {:>8} | global: scans to converge | odometry alone: median, max",
-        "log", "scans", "median", "p95", "max", "heading"
+        "From the first corrected pose: the worst of {SEEDS} seeds for each figure (m, degrees)."
+    );
+    println!("Global: per seed, the scan after which the error stays within {CONVERGED_M} m.");
+    println!(
+        "{:<13} {:>6} {:>7} {:>7} {:>7} {:>8}  {:<28} {:>9}  odometry alone: median, max",
+        "log", "scans", "median", "p95", "max", "heading", "global", "ref floor"
     );
     for name in LOGS {
         let path = dir.join(format!("{name}-corrected.log.gz"));
@@ -89,8 +101,9 @@ fn main() {
             })
             .collect();
         let odometry = TrackError::between(&dead_reckoning(&scans, reference[0]), &reference);
+        let floor = reference_floor(&input, &scans);
         println!(
-            "{:<13} {:>6} | {:>44.3} {:>7.3} {:>7.3} {:>7.2}° | {:<25} | {:.2} m, {:.2} m",
+            "{:<13} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.2}°  {:<28} {:>9.3}  {:.2} m, {:.2} m",
             name,
             scans.len(),
             worst(|e| e.median_m),
@@ -98,8 +111,53 @@ fn main() {
             worst(|e| e.max_m),
             worst(|e| e.heading_rmse_deg),
             global.join(" "),
+            floor,
             odometry.map_or(f64::NAN, |o| o.median_m),
             odometry.map_or(f64::NAN, |o| o.max_m),
         );
     }
+}
+
+/// The median distance from a reference pose to where its scan fits best on a map that does
+/// not hold it or its neighbours: scans are taken in blocks of [`LEAVE_OUT_EVERY`], a map is
+/// built from the even blocks and one from the odd, and each block's middle scan is fitted on
+/// the other parity's map.
+fn reference_floor(input: &[(Pose2, &robot::laser::LaserScan)], scans: &[ScanRecord]) -> f64 {
+    let block = |j: usize| (j / LEAVE_OUT_EVERY) % 2;
+    let maps: Vec<_> = (0..2)
+        .map(|parity| {
+            let part: Vec<_> = input
+                .iter()
+                .enumerate()
+                .filter(|&(j, _)| block(j) == parity)
+                .map(|(_, s)| *s)
+                .collect();
+            map_from_scans(&part, &RaycastParams::default()).ok()
+        })
+        .collect();
+    let mut d = Vec::new();
+    for parity in 0..2 {
+        let Some(grid) = &maps[1 - parity] else {
+            continue;
+        };
+        for k in (LEAVE_OUT_EVERY / 2..input.len()).step_by(LEAVE_OUT_EVERY) {
+            if block(k) != parity {
+                continue;
+            }
+            let params = AmclParams {
+                laser_pose: scans[k].laser_in_base,
+                min_particles: 1,
+                max_particles: 1,
+                ..AmclParams::default()
+            };
+            let Ok(mut amcl) = Amcl::new(grid, params, 0) else {
+                continue;
+            };
+            let at = input[k].0.compose(scans[k].laser_in_base.inverse());
+            let fit = amcl.best_fit_near(at, &scans[k].scan);
+            d.push(fit.position().dist(at.position()));
+        }
+    }
+    d.sort_by(f64::total_cmp);
+    d.get(d.len() / 2).copied().unwrap_or(f64::NAN)
 }

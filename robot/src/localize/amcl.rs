@@ -6,7 +6,7 @@ use super::field::LikelihoodField;
 use super::kld::{required_particles, BinCounter};
 use super::motion::{sin_cos, standard_normals, wrap_near, OdometryMotion};
 use super::scan_match::Matcher;
-use super::{AmclError, AmclParams, BeamCombination, PoseEstimate};
+use super::{AmclError, AmclParams, BeamCombination, PoseEstimate, ScanMatchParams};
 use crate::laser::LaserScan;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -263,6 +263,35 @@ impl Amcl {
             self.matcher
                 .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
         })
+    }
+
+    /// Where `scan` fits the map best near `pose`: the scan matcher's search with its window
+    /// for a robot that has not moved, whether or not matching is on. A diagnostic: how far
+    /// a reference trajectory lies from where its scans fit a map.
+    pub fn best_fit_near(&mut self, pose: Pose2, scan: &LaserScan) -> Pose2 {
+        let p = &self.params;
+        let matching = ScanMatchParams {
+            beams: ScanMatchParams::default().beams,
+            ..p.scan_match
+        };
+        let max_range = scan.range_max_m.min(p.laser_max_range);
+        let beams = self.matcher.prepare(
+            scan,
+            p.laser_pose,
+            max_range,
+            self.field.inv_res(),
+            matching.beams,
+        );
+        if beams == 0 {
+            return pose;
+        }
+        self.matcher.best(
+            &self.field,
+            &matching,
+            pose,
+            Pose2::default(),
+            p.beam_exponent,
+        )
     }
 
     /// The scale the filter applies to odometry translation.

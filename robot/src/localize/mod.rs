@@ -144,12 +144,17 @@ impl Default for AmclParams {
 }
 
 impl AmclParams {
-    /// The defaults with random-particle recovery on (the rates the ROS docs suggest), for a
-    /// filter that does not know where it starts: during global localization the set can
-    /// settle on a place that only looks like the right one, and only injected particles find
-    /// the right one again (`global_localization_converges_in_a_distinctive_room`).
+    /// The defaults for a filter that does not know where it starts. Random-particle recovery
+    /// is on (the rates the ROS docs suggest): the set can settle on a place that only looks
+    /// like the right one, and only injected particles find the right one again
+    /// (`global_localization_converges_in_a_distinctive_room`). Up to 60 000 particles: spread
+    /// over a building of a few thousand m², 2000 rarely put one near enough to the truth to
+    /// be kept, and on three of the five shared logs some seed never converged
+    /// (`cargo bench -p robot --bench laser_logs`); KLD-sampling brings the count down as soon
+    /// as the belief narrows.
     pub fn global() -> Self {
         Self {
+            max_particles: 60_000,
             recovery_alpha_slow: 0.001,
             recovery_alpha_fast: 0.1,
             ..Self::default()
