@@ -9,7 +9,7 @@
 //! Nav2-like and our defaults, and for variants of ours that each change one choice.
 
 use robot::localize::drive::{connect, pixel_waypoints, Drive, DriveParams, Errors, Frame};
-use robot::localize::{Amcl, AmclParams, BeamCombination};
+use robot::localize::{Amcl, AmclParams, BeamCombination, ScanMatchParams};
 use shared::geometry::Pose2;
 use shared::map::OccupancyGrid;
 use shared::map_io::load_ros_map;
@@ -87,8 +87,13 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 
 /// Every scan updates, always 2000 particles.
 fn timing(grid: &OccupancyGrid, frames: &[Frame]) {
-    for combination in [BeamCombination::LogProduct, BeamCombination::SumOfCubes] {
+    for (combination, scan_match) in [
+        (BeamCombination::LogProduct, ScanMatchParams::default()),
+        (BeamCombination::LogProduct, ScanMatchParams::off()),
+        (BeamCombination::SumOfCubes, ScanMatchParams::off()),
+    ] {
         let params = AmclParams {
+            scan_match,
             min_particles: 2000,
             max_particles: 2000,
             update_min_d: 0.0,
@@ -115,8 +120,9 @@ fn timing(grid: &OccupancyGrid, frames: &[Frame]) {
         cpu.sort_by(f64::total_cmp);
         wall.sort_by(f64::total_cmp);
         println!(
-            "update(), 2000 particles x 60 beams, {combination:?}, {} updates, thread CPU time: \
-             p50 {:.0} us  p99 {:.0} us  max {:.0} us   (wall clock: p50 {:.0} us  p99 {:.0} us  max {:.0} us)",
+            "update(), 2000 particles x 60 beams, {combination:?}, scan matching {}, {} updates, \
+             thread CPU time: p50 {:.0} us  p99 {:.0} us  max {:.0} us   (wall clock: p50 {:.0} us  p99 {:.0} us  max {:.0} us)",
+            if scan_match.beams == 0 { "off" } else { "on" },
             cpu.len(),
             percentile(&cpu, 0.5),
             percentile(&cpu, 0.99),
@@ -152,6 +158,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         beam_combination: BeamCombination::SumOfCubes,
         odom_scale_gain: 0.0,
         unmapped_beam_m: 0.0,
+        scan_match: ScanMatchParams::off(),
         ..ours.clone()
     };
     // Nav2's documented defaults (docs.nav2.org, configuring AMCL; nav2_bringup params).
@@ -174,6 +181,7 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
         beam_combination: BeamCombination::SumOfCubes,
         odom_scale_gain: 0.0,
         unmapped_beam_m: 0.0,
+        scan_match: ScanMatchParams::off(),
         ..ours.clone()
     };
     vec![
@@ -267,10 +275,17 @@ fn configs() -> Vec<(&'static str, AmclParams)> {
             },
         ),
         (
-            "ours, no recovery",
+            "ours, recovery on",
             AmclParams {
-                recovery_alpha_slow: 0.0,
-                recovery_alpha_fast: 0.0,
+                recovery_alpha_slow: 0.001,
+                recovery_alpha_fast: 0.1,
+                ..ours.clone()
+            },
+        ),
+        (
+            "ours, no scan matching",
+            AmclParams {
+                scan_match: ScanMatchParams::off(),
                 ..ours
             },
         ),

@@ -4,7 +4,8 @@
 //! Each log's map is ray-cast from its corrected scans (`robot::mapping`), its raw odometry
 //! rebuilt from the ODOM increments, and the filter run with the defaults from the first
 //! corrected pose (five seeds, the worst of each figure printed) and globally (five seeds: the
-//! scan after which the error stays within 0.3 m, or "never"), beside odometry alone.
+//! scan after which the error stays within 0.3 m, or "never"), beside the same start with scan
+//! matching off (seed 0) and odometry alone.
 //!
 //! The reference is GMapping's estimate, not the truth. To tell the filter's error from the
 //! reference's, every 20th scan is left out of a map built from all the others, and the scan
@@ -15,7 +16,7 @@
 use robot::cmd::localize::{dead_reckoning, localize_log, Start};
 use robot::localize::carmen::{read_log_file, scans_with_odometry, OdometrySource, ScanRecord};
 use robot::localize::track_error::TrackError;
-use robot::localize::{Amcl, AmclParams};
+use robot::localize::{Amcl, AmclParams, ScanMatchParams};
 use robot::mapping::{map_from_scans, RaycastParams};
 use shared::geometry::Pose2;
 use std::path::PathBuf;
@@ -34,8 +35,16 @@ fn main() {
     );
     println!("Global: per seed, the scan after which the error stays within {CONVERGED_M} m.");
     println!(
-        "{:<13} {:>6} {:>7} {:>7} {:>7} {:>8}  {:<28} {:>9}  odometry alone: median, max",
-        "log", "scans", "median", "p95", "max", "heading", "global", "ref floor"
+        "{:<13} {:>6} {:>7} {:>7} {:>7} {:>8}  {:<28} {:>9}  {:>15}  odometry alone: median, max",
+        "log",
+        "scans",
+        "median",
+        "p95",
+        "max",
+        "heading",
+        "global",
+        "ref floor",
+        "unmatched: med p95"
     );
     for name in LOGS {
         let path = dir.join(format!("{name}-corrected.log.gz"));
@@ -67,11 +76,7 @@ fn main() {
                 continue;
             }
         };
-        let run = |start: Start, seed: u64| -> Vec<Pose2> {
-            let params = match start {
-                Start::Global => AmclParams::global(),
-                _ => AmclParams::default(),
-            };
+        let run_with = |start: Start, params: AmclParams, seed: u64| -> Vec<Pose2> {
             match localize_log(&grid, &scans, start, params, seed) {
                 Ok(rows) => rows.iter().map(|r| r.estimate.pose).collect(),
                 Err(e) => {
@@ -80,6 +85,21 @@ fn main() {
                 }
             }
         };
+        let run = |start: Start, seed: u64| -> Vec<Pose2> {
+            let params = match start {
+                Start::Global => AmclParams::global(),
+                _ => AmclParams::default(),
+            };
+            run_with(start, params, seed)
+        };
+        let unmatched = AmclParams {
+            scan_match: ScanMatchParams::off(),
+            ..AmclParams::default()
+        };
+        let without_matching = TrackError::between(
+            &run_with(Start::Pose(reference[0]), unmatched, 0),
+            &reference,
+        );
         let tracked: Vec<TrackError> = (0..SEEDS)
             .filter_map(|seed| {
                 TrackError::between(&run(Start::Pose(reference[0]), seed), &reference)
@@ -103,7 +123,7 @@ fn main() {
         let odometry = TrackError::between(&dead_reckoning(&scans, reference[0]), &reference);
         let floor = reference_floor(&input, &scans);
         println!(
-            "{:<13} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.2}°  {:<28} {:>9.3}  {:.2} m, {:.2} m",
+            "{:<13} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.2}°  {:<28} {:>9.3}  {:>7.3} {:>7.3}  {:.2} m, {:.2} m",
             name,
             scans.len(),
             worst(|e| e.median_m),
@@ -112,6 +132,8 @@ fn main() {
             worst(|e| e.heading_rmse_deg),
             global.join(" "),
             floor,
+            without_matching.map_or(f64::NAN, |e| e.median_m),
+            without_matching.map_or(f64::NAN, |e| e.p95_m),
             odometry.map_or(f64::NAN, |o| o.median_m),
             odometry.map_or(f64::NAN, |o| o.max_m),
         );

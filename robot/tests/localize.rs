@@ -369,3 +369,42 @@ fn same_inputs_same_outputs() {
     assert_eq!(a, trace(11), "same seed, same inputs: identical to the bit");
     assert_ne!(a, trace(12), "another seed draws other particles");
 }
+
+/// A wheel slip: from frame `at` on, odometry believes the robot turned `yaw` more than it did
+/// (as the real logs' worst steps do).
+fn slip(frames: &mut [Frame], at: usize, yaw: f64) {
+    let pivot = frames[at].odom;
+    for f in &mut frames[at..] {
+        let rest = pivot.inverse().compose(f.odom);
+        f.odom = pivot.compose(Pose2::new(0.0, 0.0, yaw)).compose(rest);
+    }
+}
+
+#[test]
+fn a_heading_slip_is_caught_by_scan_matching() {
+    let grid = distinctive_room();
+    let path = room_loop();
+    let mut frames: Vec<Frame> = Drive::new(&grid, &path, DriveParams::default(), 3).collect();
+    let at = frames.len() / 3;
+    // 20°: the worst real steps' size; the filter alone drifts off and finds its way back.
+    slip(&mut frames, at, 20f64.to_radians());
+    let t0 = frames[0].truth;
+    let after_slip = |params: AmclParams| {
+        let mut amcl = Amcl::new(&grid, params, 1).expect("filter");
+        amcl.init_pose(t0, near_cov(0.05, 0.02));
+        let pairs = run(&mut amcl, &frames);
+        Errors::of(pairs.into_iter().skip(at))
+    };
+    let matched = after_slip(AmclParams::default());
+    let unmatched = after_slip(AmclParams {
+        scan_match: ScanMatchParams::off(),
+        ..AmclParams::default()
+    });
+    println!("after a 20° slip: matching {matched:?}, without {unmatched:?}");
+    assert!(matched.max_m < 0.15, "{matched:?}");
+    assert!(matched.rmse_yaw_rad.to_degrees() < 1.0, "{matched:?}");
+    assert!(
+        unmatched.max_m > 1.5 * matched.max_m,
+        "the slip must matter: {unmatched:?} vs {matched:?}"
+    );
+}

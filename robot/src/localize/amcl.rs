@@ -192,7 +192,9 @@ impl Amcl {
                 let mut m = OdometryMotion::between(last, odom);
                 m.trans *= self.odom_scale;
                 let predicted = self.estimate.pose.compose(self.scaled(step));
-                let matched = self.match_scan(scan, predicted, step);
+                let matched = self
+                    .match_scan(scan, predicted, step)
+                    .map(|target| self.fuse(&m, predicted, target));
                 if let Some(target) = matched {
                     m = OdometryMotion::between(self.estimate.pose, target);
                 }
@@ -263,6 +265,20 @@ impl Amcl {
             self.matcher
                 .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
         })
+    }
+
+    /// The odometry's prediction after step `m` and the matched pose, fused per axis of the
+    /// prediction's frame by inverse variance (see [`ScanMatchParams::sigma_xy_m`]).
+    fn fuse(&self, m: &OdometryMotion, predicted: Pose2, matched: Pose2) -> Pose2 {
+        let p = &self.params;
+        let [s_rot1, s_trans, s_rot2] = m.std_devs(&p.alpha);
+        let var_xy = s_trans * s_trans + (m.trans * s_rot1).powi(2);
+        let var_yaw = s_rot1 * s_rot1 + s_rot2 * s_rot2;
+        let gain = |var: f64, sigma: f64| var / (var + sigma * sigma);
+        let k_xy = gain(var_xy, p.scan_match.sigma_xy_m);
+        let k_yaw = gain(var_yaw, p.scan_match.sigma_yaw_rad);
+        let c = predicted.inverse().compose(matched);
+        predicted.compose(Pose2::new(c.x * k_xy, c.y * k_xy, c.theta * k_yaw))
     }
 
     /// Where `scan` fits the map best near `pose`: the scan matcher's search with its window

@@ -36,6 +36,12 @@ pub struct ScanMatchParams {
     /// Grid steps of the first, exhaustive stage (m, rad).
     pub step_xy_m: f64,
     pub step_yaw_rad: f64,
+    /// The match's own standard deviations (m, rad). The matched pose and the odometry's
+    /// prediction are fused, each weighted by the inverse of its variance (the prediction's
+    /// from the motion model of the step): over a short step good odometry outweighs the
+    /// match, over a long or slipping one the match wins.
+    pub sigma_xy_m: f64,
+    pub sigma_yaw_rad: f64,
 }
 
 impl ScanMatchParams {
@@ -65,6 +71,9 @@ impl ScanMatchParams {
         if !(positive(self.step_xy_m) && positive(self.step_yaw_rad)) {
             return Err("steps must be positive numbers");
         }
+        if !(positive(self.sigma_xy_m) && positive(self.sigma_yaw_rad)) {
+            return Err("the match's standard deviations must be positive numbers");
+        }
         if self.window_xy_m < self.step_xy_m || self.window_yaw_rad < self.step_yaw_rad {
             return Err("the windows at rest must be at least one step wide");
         }
@@ -86,6 +95,8 @@ impl Default for ScanMatchParams {
             window_yaw_per_m: 6f64.to_radians(),
             step_xy_m: 0.05,
             step_yaw_rad: 1f64.to_radians(),
+            sigma_xy_m: 0.02,
+            sigma_yaw_rad: 0.5f64.to_radians(),
         }
     }
 }
