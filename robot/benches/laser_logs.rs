@@ -15,7 +15,7 @@
 
 use robot::cmd::localize::{dead_reckoning, localize_log, Start};
 use robot::localize::carmen::{read_log_file, scans_with_odometry, OdometrySource, ScanRecord};
-use robot::localize::track_error::TrackError;
+use robot::localize::track_error::{quantile, StepError, TrackError};
 use robot::localize::{Amcl, AmclParams, ScanMatchParams};
 use robot::mapping::{map_from_scans, RaycastParams};
 use shared::geometry::Pose2;
@@ -27,6 +27,8 @@ const SEEDS: u64 = 5;
 const LEAVE_OUT_EVERY: usize = 20;
 /// Global localization has converged once the error stays within this.
 const CONVERGED_M: f64 = 0.3;
+/// A scan step turning more than this (rad) counts as turning.
+const TURNING_RAD: f64 = 0.2;
 
 fn main() {
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/laserlogs");
@@ -46,6 +48,7 @@ fn main() {
         "ref floor",
         "unmatched: med p95"
     );
+    let mut steps = Vec::new();
     for name in LOGS {
         let path = dir.join(format!("{name}-corrected.log.gz"));
         let events = match read_log_file(&path) {
@@ -120,7 +123,9 @@ fn main() {
                 }
             })
             .collect();
-        let odometry = TrackError::between(&dead_reckoning(&scans, reference[0]), &reference);
+        let dead = dead_reckoning(&scans, reference[0]);
+        steps.push((name, StepError::along(&dead, &reference)));
+        let odometry = TrackError::between(&dead, &reference);
         let floor = reference_floor(&input, &scans);
         println!(
             "{:<13} {:>6} {:>7.3} {:>7.3} {:>7.3} {:>7.2}°  {:<28} {:>9.3}  {:>7.3} {:>7.3}  {:.2} m, {:.2} m",
@@ -137,6 +142,51 @@ fn main() {
             odometry.map_or(f64::NAN, |o| o.median_m),
             odometry.map_or(f64::NAN, |o| o.max_m),
         );
+    }
+    print_step_errors(&steps);
+}
+
+/// Odometry's error per scan step against the reference (what the simulator's slip model is
+/// calibrated against): heading error quantiles in degrees and position error in metres, for
+/// steps that mostly drive and steps that mostly turn.
+fn print_step_errors(steps: &[(&str, Vec<StepError>)]) {
+    println!();
+    println!(
+        "Odometry per scan step against the reference: |heading error| (deg) p50 p90 p99 max, position error (m) p50 p90 p99"
+    );
+    println!(
+        "{:<13} {:<8} {:>5} {:>6} {:>6}  {:>6} {:>6} {:>6} {:>6}  {:>6} {:>6} {:>6}",
+        "log", "steps", "n", "dist", "turn°", "p50", "p90", "p99", "max", "p50", "p90", "p99"
+    );
+    for (name, all) in steps {
+        for (kind, turning) in [("driving", false), ("turning", true)] {
+            let sel: Vec<&StepError> = all
+                .iter()
+                .filter(|e| (e.turn_rad > TURNING_RAD) == turning)
+                .collect();
+            let heading: Vec<f64> = sel
+                .iter()
+                .map(|e| e.heading_rad.abs().to_degrees())
+                .collect();
+            let position: Vec<f64> = sel.iter().map(|e| e.position_m).collect();
+            let dist: Vec<f64> = sel.iter().map(|e| e.distance_m).collect();
+            let turn: Vec<f64> = sel.iter().map(|e| e.turn_rad.to_degrees()).collect();
+            println!(
+                "{:<13} {:<8} {:>5} {:>6.2} {:>6.1}  {:>6.2} {:>6.2} {:>6.2} {:>6.2}  {:>6.3} {:>6.3} {:>6.3}",
+                name,
+                kind,
+                sel.len(),
+                quantile(&dist, 0.5),
+                quantile(&turn, 0.5),
+                quantile(&heading, 0.5),
+                quantile(&heading, 0.9),
+                quantile(&heading, 0.99),
+                quantile(&heading, 1.0),
+                quantile(&position, 0.5),
+                quantile(&position, 0.9),
+                quantile(&position, 0.99),
+            );
+        }
     }
 }
 

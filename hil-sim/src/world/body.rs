@@ -8,6 +8,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robot::devices::odometry::WheelGeometry;
+use robot::localize::track_error::StepError;
 use shared::geometry::{wrap_angle, Pose2};
 use std::f64::consts::TAU;
 
@@ -89,6 +90,18 @@ pub struct SlipParams {
     pub time_constant_s: f64,
     pub per_accel_mps2: f64,
     pub per_turn_radps: f64,
+    /// Standard deviation of a random walk (same correlation time) added to
+    /// `per_turn_radps` for both wheels: how much of a turn the floor takes varies from turn
+    /// to turn.
+    pub turn_sigma: f64,
+    /// Slip bursts (a wheel on a wet patch, a bump, a cable): so many per metre driven and
+    /// per radian turned (Poisson), each giving one wheel, picked at random, extra slip drawn
+    /// from an exponential of mean `burst_slip` for `burst_s` seconds. They make the heavy
+    /// tail of real odometry's heading error.
+    pub bursts_per_m: f64,
+    pub bursts_per_rad: f64,
+    pub burst_slip: f64,
+    pub burst_s: f64,
     /// Upper bound on the total.
     pub max: f64,
 }
@@ -105,7 +118,37 @@ impl Default for SlipParams {
             time_constant_s: 2.0,
             per_accel_mps2: 0.004,
             per_turn_radps: 0.003,
+            turn_sigma: 0.0,
+            bursts_per_m: 0.0,
+            bursts_per_rad: 0.0,
+            burst_slip: 0.0,
+            burst_s: 0.0,
             max: 0.05,
+        }
+    }
+}
+
+impl SlipParams {
+    /// Calibrated against the odometry of the five shared CARMEN logs (per scan step of about
+    /// 1 m or 30°, against GMapping's corrected poses: `cargo bench -p robot --bench
+    /// laser_logs` prints them): the heading error's quantiles of driving and of turning
+    /// steps, pooled over the logs, reproduced within the tolerance
+    /// `hil-sim/tests/slip_vs_real_logs.rs` states. Those robots' wheels are worse than a
+    /// store robot's on vinyl may be; they are the real figures there are.
+    pub fn measured() -> Self {
+        Self {
+            base_min: 0.0,
+            base_max: 0.05,
+            base_sigma: 0.02,
+            wheel_sigma: 0.003,
+            turn_sigma: 0.13,
+            per_turn_radps: 0.03,
+            bursts_per_m: 0.2,
+            bursts_per_rad: 0.4,
+            burst_slip: 0.2,
+            burst_s: 0.4,
+            max: 0.9,
+            ..Self::default()
         }
     }
 }
@@ -120,6 +163,11 @@ impl SlipParams {
             self.time_constant_s,
             self.per_accel_mps2,
             self.per_turn_radps,
+            self.turn_sigma,
+            self.bursts_per_m,
+            self.bursts_per_rad,
+            self.burst_slip,
+            self.burst_s,
             self.max,
         ];
         all.iter().all(|v| v.is_finite() && *v >= 0.0)
@@ -193,6 +241,12 @@ pub struct Body {
     /// Total slip of each wheel in the last step.
     slip: [f64; 2],
     last_rim: [f64; 2],
+    /// The turn walk and bursts draw from their own stream, so a body without them moves as
+    /// it did before they existed.
+    extra_rng: ChaCha8Rng,
+    turn_slip: f64,
+    /// The burst under way: which wheel, how much, for how much longer (s).
+    burst: Option<(usize, f64, f64)>,
 }
 
 impl Body {
@@ -220,6 +274,13 @@ impl Body {
             wheel_slip: [0.0; 2],
             slip: [mid; 2],
             last_rim: [0.0; 2],
+            extra_rng: {
+                let mut r = ChaCha8Rng::seed_from_u64(seed);
+                r.set_stream(1);
+                r
+            },
+            turn_slip: 0.0,
+            burst: None,
         })
     }
 
@@ -241,6 +302,7 @@ impl Body {
         let turn = ((rim[1] - rim[0]) / b).abs();
         self.wander(dt);
         let p = self.slip_params;
+        let burst = self.burst_slip(dt, 0.5 * (rim[0] + rim[1]).abs(), turn);
         let mut ground = [0.0; 2];
         for k in 0..2 {
             let accel = if dt > 0.0 {
@@ -251,7 +313,8 @@ impl Body {
             let s = self.floor_slip
                 + self.wheel_slip[k]
                 + p.per_accel_mps2 * accel
-                + p.per_turn_radps * turn;
+                + (p.per_turn_radps + self.turn_slip) * turn
+                + burst[k];
             self.slip[k] = s.clamp(0.0, p.max);
             ground[k] = rim[k] * (1.0 - self.slip[k]);
         }
@@ -289,6 +352,30 @@ impl Body {
         };
     }
 
+    /// This step's burst slip per wheel: a burst under way goes on, else one starts with the
+    /// probability the distance and turn of the step give.
+    fn burst_slip(&mut self, dt: f64, speed: f64, turn: f64) -> [f64; 2] {
+        let p = self.slip_params;
+        let mut out = [0.0; 2];
+        if let Some((wheel, amount, left)) = self.burst {
+            out[wheel] = amount;
+            self.burst = (left > dt).then_some((wheel, amount, left - dt));
+            return out;
+        }
+        let rate = p.bursts_per_m * speed + p.bursts_per_rad * turn;
+        if rate <= 0.0 || p.burst_s <= 0.0 {
+            return out;
+        }
+        if self.extra_rng.random::<f64>() < 1.0 - (-rate * dt).exp() {
+            let wheel = usize::from(self.extra_rng.random::<bool>());
+            let u: f64 = self.extra_rng.random::<f64>().max(f64::MIN_POSITIVE);
+            let amount = -p.burst_slip * u.ln();
+            out[wheel] = amount;
+            self.burst = (p.burst_s > dt).then_some((wheel, amount, p.burst_s - dt));
+        }
+        out
+    }
+
     /// Mean-reverting random walks (Ornstein–Uhlenbeck, exact discretisation) for the random
     /// parts of the slip.
     fn wander(&mut self, dt: f64) {
@@ -302,6 +389,10 @@ impl Body {
         for k in 0..2 {
             let z = gaussian(&mut self.rng);
             self.wheel_slip[k] = self.wheel_slip[k] * decay + p.wheel_sigma * spread * z;
+        }
+        if p.turn_sigma > 0.0 {
+            let z = gaussian(&mut self.extra_rng);
+            self.turn_slip = self.turn_slip * decay + p.turn_sigma * spread * z;
         }
     }
 
@@ -327,6 +418,54 @@ impl Body {
     pub fn wheels(&self) -> &TrueWheels {
         &self.wheels
     }
+}
+
+/// Speeds and period of [`odometry_errors`]' replay: the tour's cruise speed and turn rate,
+/// and the control loop's period.
+const REPLAY_SPEED_MPS: f64 = 0.5;
+const REPLAY_TURN_RADPS: f64 = 1.0;
+const REPLAY_DT_S: f64 = 0.025;
+
+/// What this body's odometry gets wrong over the given steps (each a pose increment in the
+/// frame of its start, e.g. a real log's reference steps): every step is driven turn, run,
+/// turn at the tour's speeds, odometry (the nominal geometry, which is the step as commanded)
+/// is compared with where the body went.
+pub fn odometry_errors(
+    steps: &[Pose2],
+    slip: SlipParams,
+    seed: u64,
+) -> Result<Vec<StepError>, BodyError> {
+    let mut body = Body::new(Pose2::default(), TrueWheels::default(), slip, seed)?;
+    let b = NOMINAL.wheel_base_m;
+    let mut out = Vec::with_capacity(steps.len());
+    for step in steps {
+        let d = step.x.hypot(step.y);
+        let rot1 = if d > 0.05 { step.y.atan2(step.x) } else { 0.0 };
+        let rot2 = wrap_angle(step.theta - rot1);
+        let start = body.pose();
+        for (amount, per_s, turning) in [
+            (rot1, REPLAY_TURN_RADPS, true),
+            (d, REPLAY_SPEED_MPS, false),
+            (rot2, REPLAY_TURN_RADPS, true),
+        ] {
+            let mut left = amount.abs() / per_s;
+            let sign = amount.signum();
+            while left > 1e-12 {
+                let dt = left.min(REPLAY_DT_S);
+                left -= dt;
+                let rim = if turning {
+                    let v = sign * per_s * 0.5 * b;
+                    [-v, v]
+                } else {
+                    [sign * per_s; 2]
+                };
+                body.step(dt, rim.map(|v| NOMINAL.pulses_per_second(v)))?;
+            }
+        }
+        let end = body.pose();
+        out.push(StepError::of(start, start.compose(*step), start, end));
+    }
+    Ok(out)
 }
 
 /// A standard normal draw (Box–Muller).

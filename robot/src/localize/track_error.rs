@@ -1,5 +1,6 @@
-//! How far a trajectory is from a reference one, pose by pose: what `robot localize --truth`
-//! and the laser-log benchmark print.
+//! How far a trajectory is from a reference one, pose by pose (what `robot localize --truth`
+//! and the laser-log benchmark print) and step by step (how bad a log's odometry is, which the
+//! simulator's wheel slip is calibrated against).
 
 use shared::geometry::{wrap_angle, Pose2};
 
@@ -54,9 +55,59 @@ impl TrackError {
     }
 }
 
+/// One step of a trajectory against the same step of the reference: how far and how much
+/// the reference moved, and what the trajectory got wrong (in the frame of the step's start).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct StepError {
+    /// The reference's distance (m) and turn (rad, absolute) over the step.
+    pub distance_m: f64,
+    pub turn_rad: f64,
+    /// Measured minus true distance (m), and the distance between the two end points (m).
+    pub along_m: f64,
+    pub position_m: f64,
+    /// Measured minus true turn (rad).
+    pub heading_rad: f64,
+}
+
+impl StepError {
+    /// The step from `a0` to `a1` (measured) against the step from `r0` to `r1` (reference).
+    pub fn of(a0: Pose2, a1: Pose2, r0: Pose2, r1: Pose2) -> Self {
+        let u = a0.inverse().compose(a1);
+        let r = r0.inverse().compose(r1);
+        let (du, dr) = (u.x.hypot(u.y), r.x.hypot(r.y));
+        Self {
+            distance_m: dr,
+            turn_rad: wrap_angle(r.theta).abs(),
+            along_m: du - dr,
+            position_m: (u.x - r.x).hypot(u.y - r.y),
+            heading_rad: wrap_angle(u.theta - r.theta),
+        }
+    }
+
+    /// Every consecutive step of `measured` against `reference` (pose `i` against pose `i`).
+    pub fn along(measured: &[Pose2], reference: &[Pose2]) -> Vec<Self> {
+        measured
+            .windows(2)
+            .zip(reference.windows(2))
+            .map(|(a, r)| Self::of(a[0], a[1], r[0], r[1]))
+            .collect()
+    }
+}
+
+/// The `q` quantile (0..=1, nearest rank) of `values`; NaN when empty.
+pub fn quantile(values: &[f64], q: f64) -> f64 {
+    let mut v: Vec<f64> = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::FRAC_PI_2;
 
     #[test]
     fn quantiles_and_heading() {
@@ -74,5 +125,24 @@ mod tests {
             (e.heading_rmse_deg - (2.0 * std::f64::consts::PI - 6.2).to_degrees()).abs() < 1e-9
         );
         assert!(TrackError::between(&[], &reference).is_none());
+    }
+
+    #[test]
+    fn step_errors_in_the_frame_of_the_step() {
+        // The reference drives 1 m along y; the measurement says 1.1 m and a 0.1 rad turn.
+        let r = [
+            Pose2::new(2.0, 0.0, FRAC_PI_2),
+            Pose2::new(2.0, 1.0, FRAC_PI_2),
+        ];
+        let a = [Pose2::new(5.0, 5.0, 0.0), Pose2::new(6.1, 5.0, 0.1)];
+        let e = StepError::along(&a, &r);
+        assert_eq!(e.len(), 1);
+        assert!((e[0].distance_m - 1.0).abs() < 1e-12);
+        assert!(e[0].turn_rad.abs() < 1e-12);
+        assert!((e[0].along_m - 0.1).abs() < 1e-12);
+        assert!((e[0].position_m - 0.1).abs() < 1e-12);
+        assert!((e[0].heading_rad - 0.1).abs() < 1e-12);
+        assert_eq!(quantile(&[3.0, 1.0, 2.0], 0.5), 2.0);
+        assert!(quantile(&[], 0.5).is_nan());
     }
 }
