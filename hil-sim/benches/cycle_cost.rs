@@ -2,12 +2,14 @@
 //! updating on every scan (no gating), plus the obstacle avoidance over the full 1081-beam scan,
 //! in the default synthetic store with people and boxes. One thread per run, so the figure is
 //! one core's. Prints p50 / p99 / max of `Controller::step` next to the robot's default
-//! configuration (KLD-adaptive particle count, gated updates).
+//! configuration (KLD-adaptive particle count, gated updates), each also with the scan matcher
+//! on (the robot's loop runs without it for now).
 //!
 //! `cargo bench -p hil-sim --bench cycle_cost` (env `CYCLE_SECONDS`, default 120 s simulated).
 
 use hil_sim::run::{RunConfig, Transport};
 use robot::control::step::ControlConfig;
+use robot::localize::ScanMatchParams;
 use robot::synth::{generate, SynthParams};
 use std::path::PathBuf;
 
@@ -41,21 +43,31 @@ fn main() {
         "{:<44} {:>8} {:>9} {:>9} {:>9}",
         "configuration", "cycles", "p50_ms", "p99_ms", "max_ms"
     );
-    for (name, control) in [
+    let mut matched = pinned.clone();
+    matched.amcl.scan_match = ScanMatchParams::default();
+    let mut default_matched = ControlConfig::default();
+    default_matched.amcl.scan_match = ScanMatchParams::default();
+    for (k, (name, control)) in [
         ("2000 particles x 60 beams, every scan + HL", pinned),
+        ("  the same with scan matching", matched),
         (
             "robot default (KLD 500-2000, gated) + HL",
             ControlConfig::default(),
         ),
-    ] {
+        ("  the same with scan matching", default_matched),
+    ]
+    .into_iter()
+    .enumerate()
+    {
         let cfg = RunConfig {
+            slip: Default::default(),
             map: map.clone(),
             tour: None,
             seed: 1,
             people: 4,
             boxes: 3,
             transport: Transport::Inproc,
-            out: out.join(name.split_whitespace().next().unwrap_or("run")),
+            out: out.join(format!("run{k}")),
             carmen: None,
             max_duration_s: Some(seconds),
             speed_mps: 0.5,

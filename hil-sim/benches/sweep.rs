@@ -74,6 +74,7 @@ fn main() {
         // Plan once per map; runs share the tour.
         let base = out_root.join(&name);
         let plan_cfg = RunConfig {
+            slip: Default::default(),
             map: yaml.clone(),
             tour: None,
             seed: 0,
@@ -108,6 +109,7 @@ fn main() {
                         return;
                     }
                     let cfg = RunConfig {
+                        slip: Default::default(),
                         tour: Some(tour.clone()),
                         seed,
                         people: 4,

@@ -300,6 +300,14 @@ struct RunArgs {
     /// Give up after this many seconds (default: three times the tour at speed, plus 2 min).
     #[arg(long)]
     max_duration: Option<f64>,
+    /// The wheels' slip: `gentle` (0.5–1 %) or `measured` (as bad as the shared real logs'
+    /// odometry, with slip bursts).
+    #[arg(long, value_enum, default_value_t)]
+    slip: hil_sim::world::body::SlipModel,
+    /// Localize with the scan matcher (in-process transport); the robot's loop runs without
+    /// it for now.
+    #[arg(long)]
+    scan_match: bool,
     /// Tour speed, m/s.
     #[arg(long, default_value_t = 0.5)]
     speed: f64,
@@ -355,6 +363,7 @@ fn run_tour(a: RunArgs) -> Result<()> {
         _ => None,
     };
     let cfg = RunConfig {
+        slip: a.slip,
         map: a.map,
         tour: a.tour,
         seed: a.seed,
@@ -366,7 +375,11 @@ fn run_tour(a: RunArgs) -> Result<()> {
         max_duration_s: a.max_duration,
         speed_mps: a.speed,
         robot_bin: a.robot_bin,
-        control: None,
+        control: a.scan_match.then(|| {
+            let mut c = robot::control::step::ControlConfig::default();
+            c.amcl.scan_match = robot::localize::ScanMatchParams::default();
+            c
+        }),
         camera,
     };
     let r = hil_sim::run::run(&cfg)?;

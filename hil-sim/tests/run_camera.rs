@@ -47,6 +47,7 @@ fn setup(dir: &Path) -> RunConfig {
     let stock_path = dir.join("stock.json");
     save_stocking(&stocking, &stock_path).unwrap();
     RunConfig {
+        slip: Default::default(),
         map,
         tour: None,
         seed: 9,

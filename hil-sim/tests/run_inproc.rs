@@ -14,6 +14,7 @@ fn small_store(dir: &Path) -> PathBuf {
 
 fn config(map: PathBuf, out: PathBuf, seed: u64) -> RunConfig {
     RunConfig {
+        slip: Default::default(),
         map,
         tour: None,
         seed,

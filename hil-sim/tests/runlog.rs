@@ -42,6 +42,7 @@ fn an_inprocess_run_log_checks_exports_and_replays() {
     let map = small_store(dir.path());
     let out = dir.path().join("run");
     let cfg = RunConfig {
+        slip: Default::default(),
         map: map.clone(),
         tour: None,
         seed: 5,

@@ -150,8 +150,8 @@ fn the_odometry_scale_is_learnt_from_the_corrections() {
             along_track_bias(&pairs[pairs.len() / 2..]),
         )
     };
-    // Without the scan matcher, as the control loop runs: matching corrects each step's
-    // length itself, which is what the scale is learnt from.
+    // Without the scan matcher, which corrects part of each step's length itself and so
+    // leaves the scale less to explain (with it: the bias falls 1.94 → 1.70 cm, scale 0.992).
     let loop_params = AmclParams {
         scan_match: ScanMatchParams::off(),
         ..AmclParams::default()

@@ -18,6 +18,7 @@ fn robot_binary_drives_a_minute_over_ptys() {
     .unwrap();
     let map = shared::map_io::save_ros_map(&store.grid, dir.path(), "store").unwrap();
     let cfg = RunConfig {
+        slip: Default::default(),
         map,
         tour: None,
         seed: 11,

@@ -17,6 +17,7 @@ fn offline_localization_of_a_simulated_run_tracks_the_truth() {
     let map = shared::map_io::save_ros_map(&store.grid, dir.path(), "store").unwrap();
     let log = dir.path().join("run.carmen");
     let cfg = RunConfig {
+        slip: Default::default(),
         map: map.clone(),
         tour: None,
         seed: 2,

@@ -38,6 +38,7 @@ fn simulate(dir: &Path) -> RunConfig {
     let stocking = stock(&name, &shelves, &sides, &g.catalog, &StockParams::default()).unwrap();
     save_stocking(&stocking, &dir.join("stock.json")).unwrap();
     let cfg = RunConfig {
+        slip: Default::default(),
         map,
         tour: None,
         seed: 9,

@@ -38,6 +38,7 @@ pub struct ListedRun {
 /// Drives day `day`'s tour and checks that the dock stored every segment of it.
 pub fn drive(cfg: &DemoConfig, store: &Store, dock: &Dock, day: usize) -> Result<DayRun> {
     let run = RunConfig {
+        slip: Default::default(),
         map: store.map.clone(),
         tour: Some(store.tour_path.clone()),
         seed: cfg.seed.wrapping_add(day as u64 - 1),

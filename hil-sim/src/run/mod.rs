@@ -55,6 +55,8 @@ pub struct RunConfig {
     pub control: Option<robot::control::step::ControlConfig>,
     /// The simulated camera; without it the run has no frames.
     pub camera: Option<CameraConfig>,
+    /// The wheels' slip.
+    pub slip: crate::world::body::SlipModel,
 }
 
 /// The simulated camera of a run: what the shelves hold, the product pictures, and the image
@@ -345,6 +347,7 @@ pub fn build_world(
                 ..BoxParams::default()
             },
             footprint_radius_m: ROBOT_RADIUS_M,
+            slip: cfg.slip.params(),
             ..WorldParams::default()
         },
     )

@@ -128,6 +128,25 @@ impl Default for SlipParams {
     }
 }
 
+/// Which floor the simulated wheels drive on (`hil-sim run --slip`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum SlipModel {
+    /// [`SlipParams::default`]: 0.5–1 % slip, no bursts.
+    #[default]
+    Gentle,
+    /// [`SlipParams::measured`]: as bad as the real logs' odometry.
+    Measured,
+}
+
+impl SlipModel {
+    pub fn params(self) -> SlipParams {
+        match self {
+            Self::Gentle => SlipParams::default(),
+            Self::Measured => SlipParams::measured(),
+        }
+    }
+}
+
 impl SlipParams {
     /// Calibrated against the odometry of the five shared CARMEN logs (per scan step of about
     /// 1 m or 30°, against GMapping's corrected poses: `cargo bench -p robot --bench

@@ -57,8 +57,9 @@ impl Default for ControlConfig {
                 stop_distance_m: ROBOT_RADIUS_M + 0.6 * AVOID_MARGIN_M,
                 ..HlParams::default()
             },
-            // The scan matcher's cost inside the 40 Hz loop is not measured yet (cycle_cost
-            // bench), so the loop runs the filter without it.
+            // Without the scan matcher until it holds on every shared map: on svl_warehouse
+            // (seed 23, gentle slip) the matched estimate fell 62° behind an on-the-spot turn
+            // (docs/amcl.md, "Measured slip in the simulated store").
             amcl: AmclParams {
                 laser_pose,
                 scan_match: ScanMatchParams::off(),

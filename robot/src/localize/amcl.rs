@@ -178,10 +178,15 @@ impl Amcl {
     /// the filter actually updated (gating passed). The first scan after an initialisation
     /// always updates (with no motion).
     pub fn update(&mut self, odom: Pose2, scan: &LaserScan) -> bool {
-        // The estimate odometry alone would give, and the odometry step, for calibration;
-        // and where the scan matcher put the robot instead.
-        let (predicted, matched, step) = match self.last_odom {
-            None => (None, None, Pose2::default()),
+        // Unmapped returns (people, boxes) are judged from where odometry puts the robot,
+        // once the filter knows roughly where it is; the matcher and the sensor update both
+        // use only the rest.
+        let cov = &self.estimate.cov;
+        let converged = cov[0][0] + cov[1][1] < CALIBRATE_MAX_VAR_M2;
+        let judging = converged && self.params.unmapped_beam_m > 0.0;
+        // The estimate odometry alone would give, and the odometry step, for calibration.
+        let (predicted, step, beams) = match self.last_odom {
+            None => (None, Pose2::default(), self.prepare_beams(scan, None)),
             Some(last) => {
                 let step = last.inverse().compose(odom);
                 let moved = step.x.hypot(step.y) >= self.params.update_min_d
@@ -192,6 +197,7 @@ impl Amcl {
                 let mut m = OdometryMotion::between(last, odom);
                 m.trans *= self.odom_scale;
                 let predicted = self.estimate.pose.compose(self.scaled(step));
+                let beams = self.prepare_beams(scan, Some(predicted).filter(|_| judging));
                 let matched = self
                     .match_scan(scan, predicted, step)
                     .map(|target| self.fuse(&m, predicted, target));
@@ -199,16 +205,10 @@ impl Amcl {
                     m = OdometryMotion::between(self.estimate.pose, target);
                 }
                 self.apply_motion(&m);
-                (Some(predicted), matched, step)
+                (Some(predicted), step, beams)
             }
         };
         self.last_odom = Some(odom);
-        let cov = &self.estimate.cov;
-        let converged = cov[0][0] + cov[1][1] < CALIBRATE_MAX_VAR_M2;
-        let judge_from = matched
-            .or(predicted)
-            .filter(|_| converged && self.params.unmapped_beam_m > 0.0);
-        let beams = self.prepare_beams(scan, judge_from);
         if beams > 0 {
             self.weigh(beams);
         } else {
@@ -253,11 +253,10 @@ impl Amcl {
         if p.scan_match.beams == 0 || cov[0][0] + cov[1][1] > MATCH_MAX_VAR_M2 {
             return None;
         }
-        let max_range = scan.range_max_m.min(p.laser_max_range);
         let beams = self.matcher.prepare(
             scan,
+            &self.usable,
             p.laser_pose,
-            max_range,
             self.field.inv_res(),
             p.scan_match.beams,
         );
@@ -291,10 +290,14 @@ impl Amcl {
             ..p.scan_match
         };
         let max_range = scan.range_max_m.min(p.laser_max_range);
+        let valid: Vec<u32> = (0..scan.ranges.len())
+            .filter(|&i| scan.is_valid(i) && f64::from(scan.ranges[i]) < max_range)
+            .map(|i| i as u32)
+            .collect();
         let beams = self.matcher.prepare(
             scan,
+            &valid,
             p.laser_pose,
-            max_range,
             self.field.inv_res(),
             matching.beams,
         );

@@ -117,29 +117,26 @@ struct Window {
 }
 
 impl Matcher {
-    /// Takes up to `beams` valid returns of `scan` shorter than `max_range`, evenly spread,
-    /// as endpoints in the base frame. Returns how many.
+    /// Takes up to `beams` of the returns `usable` (indices into `scan`), evenly spread, as
+    /// endpoints in the base frame. Returns how many.
     pub(crate) fn prepare(
         &mut self,
         scan: &LaserScan,
+        usable: &[u32],
         laser: Pose2,
-        max_range: f64,
         inv_res: f64,
         beams: usize,
     ) -> usize {
-        let valid: Vec<usize> = (0..scan.ranges.len())
-            .filter(|&i| scan.is_valid(i) && f64::from(scan.ranges[i]) < max_range)
-            .collect();
         self.bx.clear();
         self.by.clear();
-        let want = beams.min(valid.len());
+        let want = beams.min(usable.len());
         for k in 0..want {
             let j = if want == 1 {
                 0
             } else {
-                k * (valid.len() - 1) / (want - 1)
+                k * (usable.len() - 1) / (want - 1)
             };
-            let i = valid[j];
+            let i = usable[j] as usize;
             let r = f64::from(scan.ranges[i]);
             let (s, c) = scan.angle(i).sin_cos();
             let e = laser.transform_point(Point2::new(r * c, r * s));
