@@ -2,8 +2,8 @@
 //! updating on every scan (no gating), plus the obstacle avoidance over the full 1081-beam scan,
 //! in the default synthetic store with people and boxes. One thread per run, so the figure is
 //! one core's. Prints p50 / p99 / max of `Controller::step` next to the robot's default
-//! configuration (KLD-adaptive particle count, gated updates), each also with the scan matcher
-//! on (the robot's loop runs without it for now).
+//! configuration (KLD-adaptive particle count, gated updates), each also without the scan
+//! matcher, to show its cost.
 //!
 //! `cargo bench -p hil-sim --bench cycle_cost` (env `CYCLE_SECONDS`, default 120 s simulated).
 
@@ -43,18 +43,18 @@ fn main() {
         "{:<44} {:>8} {:>9} {:>9} {:>9}",
         "configuration", "cycles", "p50_ms", "p99_ms", "max_ms"
     );
-    let mut matched = pinned.clone();
-    matched.amcl.scan_match = ScanMatchParams::default();
-    let mut default_matched = ControlConfig::default();
-    default_matched.amcl.scan_match = ScanMatchParams::default();
+    let mut unmatched = pinned.clone();
+    unmatched.amcl.scan_match = ScanMatchParams::off();
+    let mut default_unmatched = ControlConfig::default();
+    default_unmatched.amcl.scan_match = ScanMatchParams::off();
     for (k, (name, control)) in [
         ("2000 particles x 60 beams, every scan + HL", pinned),
-        ("  the same with scan matching", matched),
+        ("  the same without scan matching", unmatched),
         (
             "robot default (KLD 500-2000, gated) + HL",
             ControlConfig::default(),
         ),
-        ("  the same with scan matching", default_matched),
+        ("  the same without scan matching", default_unmatched),
     ]
     .into_iter()
     .enumerate()

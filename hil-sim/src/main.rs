@@ -304,10 +304,9 @@ struct RunArgs {
     /// odometry, with slip bursts).
     #[arg(long, value_enum, default_value_t)]
     slip: hil_sim::world::body::SlipModel,
-    /// Localize with the scan matcher (in-process transport); the robot's loop runs without
-    /// it for now.
+    /// Localize without the scan matcher (in-process transport), to see what it buys.
     #[arg(long)]
-    scan_match: bool,
+    no_scan_match: bool,
     /// Tour speed, m/s.
     #[arg(long, default_value_t = 0.5)]
     speed: f64,
@@ -375,9 +374,9 @@ fn run_tour(a: RunArgs) -> Result<()> {
         max_duration_s: a.max_duration,
         speed_mps: a.speed,
         robot_bin: a.robot_bin,
-        control: a.scan_match.then(|| {
+        control: a.no_scan_match.then(|| {
             let mut c = robot::control::step::ControlConfig::default();
-            c.amcl.scan_match = robot::localize::ScanMatchParams::default();
+            c.amcl.scan_match = robot::localize::ScanMatchParams::off();
             c
         }),
         camera,

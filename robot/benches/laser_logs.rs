@@ -226,8 +226,9 @@ fn reference_floor(input: &[(Pose2, &robot::laser::LaserScan)], scans: &[ScanRec
                 continue;
             };
             let at = input[k].0.compose(scans[k].laser_in_base.inverse());
-            let fit = amcl.best_fit_near(at, &scans[k].scan);
-            d.push(fit.position().dist(at.position()));
+            if let Some(fit) = amcl.best_fit_near(at, &scans[k].scan) {
+                d.push(fit.position().dist(at.position()));
+            }
         }
     }
     d.sort_by(f64::total_cmp);

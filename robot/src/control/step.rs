@@ -10,7 +10,7 @@ use super::follow::{FollowEvent, FollowParams, Follower, Leg};
 use crate::devices::odometry::{Odometry, WheelGeometry};
 use crate::devices::{EncoderCounts, WheelSpeeds};
 use crate::laser::LaserScan;
-use crate::localize::{Amcl, AmclError, AmclParams, ScanMatchParams};
+use crate::localize::{Amcl, AmclError, AmclParams};
 use crate::navigate::avoid::{Hl, HlParams, ShelfSide, Twist};
 use crate::navigate::detour::{Detour, DetourParams};
 use shared::geometry::{wrap_angle, Point2, Pose2};
@@ -57,12 +57,8 @@ impl Default for ControlConfig {
                 stop_distance_m: ROBOT_RADIUS_M + 0.6 * AVOID_MARGIN_M,
                 ..HlParams::default()
             },
-            // Without the scan matcher until it holds on every shared map: on svl_warehouse
-            // (seed 23, gentle slip) the matched estimate fell 62° behind an on-the-spot turn
-            // (docs/amcl.md, "Measured slip in the simulated store").
             amcl: AmclParams {
                 laser_pose,
-                scan_match: ScanMatchParams::off(),
                 ..AmclParams::default()
             },
             detour: DetourParams::default(),

@@ -260,10 +260,11 @@ impl Amcl {
             self.field.inv_res(),
             p.scan_match.beams,
         );
-        (beams > 0).then(|| {
-            self.matcher
-                .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
-        })
+        if beams == 0 {
+            return None;
+        }
+        self.matcher
+            .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
     }
 
     /// The odometry's prediction after step `m` and the matched pose, fused per axis of the
@@ -282,8 +283,9 @@ impl Amcl {
 
     /// Where `scan` fits the map best near `pose`: the scan matcher's search with its window
     /// for a robot that has not moved, whether or not matching is on. A diagnostic: how far
-    /// a reference trajectory lies from where its scans fit a map.
-    pub fn best_fit_near(&mut self, pose: Pose2, scan: &LaserScan) -> Pose2 {
+    /// a reference trajectory lies from where its scans fit a map. `None` when the best fit
+    /// lies outside the window.
+    pub fn best_fit_near(&mut self, pose: Pose2, scan: &LaserScan) -> Option<Pose2> {
         let p = &self.params;
         let matching = ScanMatchParams {
             beams: ScanMatchParams::default().beams,
@@ -302,7 +304,7 @@ impl Amcl {
             matching.beams,
         );
         if beams == 0 {
-            return pose;
+            return Some(pose);
         }
         self.matcher.best(
             &self.field,

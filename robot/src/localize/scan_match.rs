@@ -166,7 +166,9 @@ impl Matcher {
     }
 
     /// The pose near `predicted` where the prepared scan fits best, given the odometry `step`
-    /// that led there and the likelihood exponent `k`.
+    /// that led there and the likelihood exponent `k`; `None` when the search climbs out of
+    /// the window: the scan fits somewhere the odometry cannot have put the robot (a person or
+    /// a box beside it, a look-alike place), and such a match is not evidence.
     pub(crate) fn best(
         &mut self,
         field: &LikelihoodField,
@@ -174,7 +176,7 @@ impl Matcher {
         predicted: Pose2,
         step: Pose2,
         k: f64,
-    ) -> Pose2 {
+    ) -> Option<Pose2> {
         let trans = step.x.hypot(step.y);
         let w = Window {
             centre: predicted,
@@ -229,6 +231,9 @@ impl Matcher {
             sxy *= 0.5;
             syaw *= 0.5;
         }
-        Pose2::new(best.x, best.y, wrap_angle(best.theta))
+        let inside = (best.x - predicted.x).abs() <= w.xy
+            && (best.y - predicted.y).abs() <= w.xy
+            && wrap_near(best.theta - predicted.theta).abs() <= w.yaw;
+        inside.then(|| Pose2::new(best.x, best.y, wrap_angle(best.theta)))
     }
 }
