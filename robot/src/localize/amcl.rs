@@ -291,14 +291,12 @@ impl Amcl {
             beams: ScanMatchParams::default().beams,
             ..p.scan_match
         };
-        let max_range = scan.range_max_m.min(p.laser_max_range);
-        let valid: Vec<u32> = (0..scan.ranges.len())
-            .filter(|&i| scan.is_valid(i) && f64::from(scan.ranges[i]) < max_range)
-            .map(|i| i as u32)
-            .collect();
+        // Every valid return: nothing is judged unmapped.
+        self.prepare_beams(scan, None);
+        let p = &self.params;
         let beams = self.matcher.prepare(
             scan,
-            &valid,
+            &self.usable,
             p.laser_pose,
             self.field.inv_res(),
             matching.beams,

@@ -35,12 +35,11 @@ impl TrackError {
             .map(|(e, r)| wrap_angle(e.theta - r.theta).powi(2))
             .sum::<f64>();
         d.sort_by(f64::total_cmp);
-        let q = |p: f64| d[((p * (d.len() - 1) as f64).round() as usize).min(d.len() - 1)];
         Some(Self {
             poses: d.len(),
-            median_m: q(0.5),
+            median_m: nearest_rank(&d, 0.5),
             rmse_m,
-            p95_m: q(0.95),
+            p95_m: nearest_rank(&d, 0.95),
             max_m: d[d.len() - 1],
             heading_rmse_deg: (heading / n).sqrt().to_degrees(),
         })
@@ -98,10 +97,15 @@ impl StepError {
 pub fn quantile(values: &[f64], q: f64) -> f64 {
     let mut v: Vec<f64> = values.to_vec();
     v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
+    nearest_rank(&v, q)
+}
+
+/// The `q` quantile of already sorted values; NaN when empty.
+fn nearest_rank(sorted: &[f64], q: f64) -> f64 {
+    match sorted.len() {
+        0 => f64::NAN,
+        n => sorted[((q * (n - 1) as f64).round() as usize).min(n - 1)],
     }
-    v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)]
 }
 
 #[cfg(test)]
