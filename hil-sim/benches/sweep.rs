@@ -2,14 +2,17 @@
 //! transport, and the targets checked per map. Long (tens of minutes): a benchmark, not
 //! a test.
 //!
-//! `cargo bench -p hil-sim --bench sweep` — env `SWEEP_SEEDS` (default 20), `SWEEP_MAPS`
+//! `cargo bench -p hil-sim --bench sweep` — env `SWEEP_SEEDS` (default 20), `SWEEP_FIRST_SEED`
+//! (default 0), `SWEEP_SLIP` (`gentle` or `measured`, default the run's default), `SWEEP_MAPS`
 //! (comma-separated names under ../shared/data/maps, default all), `SWEEP_OUT` (default
 //! target/sweep), `SWEEP_THREADS` (default 2), `SWEEP_KEEP_LOGS=1`. A run's log is 30–150 MB
 //! (every scan at 40 Hz), 12 GB for the whole sweep, so only the logs of runs that collided or
 //! missed a deadline are kept for `robot replay` unless `SWEEP_KEEP_LOGS` asks for all; every
 //! run keeps its report, tracks and trajectory picture.
 
+use clap::ValueEnum;
 use hil_sim::run::{Report, RunConfig, Transport};
+use hil_sim::world::body::SlipModel;
 use std::path::PathBuf;
 use std::sync::Mutex;
 
@@ -51,12 +54,27 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(2);
+    let first_seed: u64 = std::env::var("SWEEP_FIRST_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let slip = match std::env::var("SWEEP_SLIP") {
+        Ok(s) => match SlipModel::from_str(&s, true) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("SWEEP_SLIP: {e}");
+                return;
+            }
+        },
+        Err(_) => SlipModel::default(),
+    };
+    println!("slip {slip:?}, seeds {first_seed}..{}", first_seed + seeds);
     let keep_logs = std::env::var_os("SWEEP_KEEP_LOGS").is_some();
     let out_root = std::env::var("SWEEP_OUT")
         .map(PathBuf::from)
         .unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../target/sweep"));
     println!(
-        "{:<24} {:>5} {:>4} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
+        "{:<24} {:>5} {:>4} {:>5} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>7} {:>7}",
         "map",
         "runs",
         "fin",
@@ -64,6 +82,7 @@ fn main() {
         "cov_min",
         "rmse_max",
         "rmse_avg",
+        "err_max",
         "hdg_max",
         "p99_ms",
         "misses",
@@ -108,8 +127,9 @@ fn main() {
                     if seed >= seeds {
                         return;
                     }
+                    let seed = first_seed + seed;
                     let cfg = RunConfig {
-                        slip: Default::default(),
+                        slip,
                         tour: Some(tour.clone()),
                         seed,
                         people: 4,
@@ -145,7 +165,7 @@ fn main() {
             r.iter().map(f).fold(init, pick)
         };
         println!(
-            "{:<24} {:>5} {:>4} {:>5} {:>8.4} {:>8.4} {:>8.4} {:>8.3} {:>8.3} {:>9} {:>7.2} {:>7.2}",
+            "{:<24} {:>5} {:>4} {:>5} {:>8.4} {:>8.4} {:>8.4} {:>8.3} {:>8.3} {:>8.3} {:>9} {:>7.2} {:>7.2}",
             name,
             r.len(),
             r.iter().filter(|x| x.finished).count(),
@@ -153,6 +173,7 @@ fn main() {
             fold(|x| x.coverage, f64::min, f64::INFINITY),
             fold(|x| x.loc_rmse_m, f64::max, 0.0),
             r.iter().map(|x| x.loc_rmse_m).sum::<f64>() / n,
+            fold(|x| x.loc_max_error_m, f64::max, 0.0),
             fold(|x| x.heading_rmse_deg, f64::max, 0.0),
             fold(|x| x.loop_p99_ms, f64::max, 0.0),
             r.iter().map(|x| x.deadline_misses).sum::<u64>(),

@@ -307,6 +307,9 @@ struct RunArgs {
     /// Localize without the scan matcher (in-process transport), to see what it buys.
     #[arg(long)]
     no_scan_match: bool,
+    /// Match scans without the slip search (in-process transport), to see what it buys.
+    #[arg(long, conflicts_with = "no_scan_match")]
+    no_slip_search: bool,
     /// Tour speed, m/s.
     #[arg(long, default_value_t = 0.5)]
     speed: f64,
@@ -374,9 +377,13 @@ fn run_tour(a: RunArgs) -> Result<()> {
         max_duration_s: a.max_duration,
         speed_mps: a.speed,
         robot_bin: a.robot_bin,
-        control: a.no_scan_match.then(|| {
+        control: (a.no_scan_match || a.no_slip_search).then(|| {
             let mut c = robot::control::step::ControlConfig::default();
-            c.amcl.scan_match = robot::localize::ScanMatchParams::off();
+            if a.no_scan_match {
+                c.amcl.scan_match = robot::localize::ScanMatchParams::off();
+            } else {
+                c.amcl.scan_match.slip_window_yaw_rad = 0.0;
+            }
             c
         }),
         camera,

@@ -408,3 +408,40 @@ fn a_heading_slip_is_caught_by_scan_matching() {
         "the slip must matter: {unmatched:?} vs {matched:?}"
     );
 }
+
+#[test]
+fn a_slip_beyond_the_window_is_found_by_the_slip_search() {
+    let grid = distinctive_room();
+    let path = room_loop();
+    let mut frames: Vec<Frame> = Drive::new(&grid, &path, DriveParams::default(), 4).collect();
+    let at = frames.len() / 2;
+    // One step 25° off, five times the first search's heading window at rest. Here the
+    // odometry reports the slip as a turn, which widens the window by a quarter of it; the
+    // wheel that slips in a burst reports none, so the window is kept from growing with turns.
+    slip(&mut frames, at, -25f64.to_radians());
+    let t0 = frames[0].truth;
+    let after_slip = |slip_window_yaw_rad: f64| {
+        let scan_match = ScanMatchParams {
+            window_yaw_per_rad: 0.0,
+            slip_window_yaw_rad,
+            ..ScanMatchParams::default()
+        };
+        let params = AmclParams {
+            scan_match,
+            ..AmclParams::default()
+        };
+        let mut amcl = Amcl::new(&grid, params, 2).expect("filter");
+        amcl.init_pose(t0, near_cov(0.05, 0.02));
+        let pairs = run(&mut amcl, &frames);
+        Errors::of(pairs.into_iter().skip(at))
+    };
+    let searched = after_slip(ScanMatchParams::default().slip_window_yaw_rad);
+    let windowed = after_slip(0.0);
+    println!("after a 25° slip: slip search {searched:?}, window only {windowed:?}");
+    assert!(searched.max_m < 0.1, "{searched:?}");
+    assert!(searched.rmse_yaw_rad.to_degrees() < 1.0, "{searched:?}");
+    assert!(
+        windowed.rmse_yaw_rad > 1.5 * searched.rmse_yaw_rad,
+        "the window alone must miss it: {windowed:?} vs {searched:?}"
+    );
+}

@@ -3,6 +3,7 @@
 //! an engineer does before taking a build to a store.
 
 use hil_sim::run::{run, RunConfig, Transport};
+use hil_sim::world::body::SlipModel;
 use robot::synth::{generate, SynthParams};
 
 #[test]
@@ -18,7 +19,9 @@ fn robot_binary_drives_a_minute_over_ptys() {
     .unwrap();
     let map = shared::map_io::save_ros_map(&store.grid, dir.path(), "store").unwrap();
     let cfg = RunConfig {
-        slip: Default::default(),
+        // The subject is the binary over ptys in real time; how localization copes with the
+        // measured slip is the sweep's and the slip tests' (docs/amcl.md).
+        slip: SlipModel::Gentle,
         map,
         tour: None,
         seed: 11,

@@ -132,9 +132,9 @@ impl Default for SlipParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum SlipModel {
     /// [`SlipParams::default`]: 0.5–1 % slip, no bursts.
-    #[default]
     Gentle,
     /// [`SlipParams::measured`]: as bad as the real logs' odometry.
+    #[default]
     Measured,
 }
 

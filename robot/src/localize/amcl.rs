@@ -5,7 +5,7 @@
 use super::field::LikelihoodField;
 use super::kld::{required_particles, BinCounter};
 use super::motion::{sin_cos, standard_normals, wrap_near, OdometryMotion};
-use super::scan_match::Matcher;
+use super::scan_match::{Match, Matcher};
 use super::{AmclError, AmclParams, BeamCombination, PoseEstimate, ScanMatchParams};
 use crate::laser::LaserScan;
 use rand::{Rng, SeedableRng};
@@ -60,6 +60,8 @@ pub struct Amcl {
     /// Indices of the scan's beams that can be used, and scratch for those the map explains
     /// ([`AmclParams::unmapped_beam_m`]). Grown to the scan's size once.
     usable: Vec<u32>,
+    /// Every valid return of the scan (the slip search's beams).
+    valid: Vec<u32>,
     mapped: Vec<u32>,
     /// The field's value at [`AmclParams::unmapped_beam_m`].
     mapped_level: u16,
@@ -121,6 +123,7 @@ impl Amcl {
             beam_y: Vec::with_capacity(beams),
             beam_idx: vec![0; beams],
             usable: Vec::new(),
+            valid: Vec::new(),
             mapped: Vec::new(),
             mapped_level,
             bins: BinCounter::new(cap),
@@ -198,13 +201,22 @@ impl Amcl {
                 m.trans *= self.odom_scale;
                 let predicted = self.estimate.pose.compose(self.scaled(step));
                 let beams = self.prepare_beams(scan, Some(predicted).filter(|_| judging));
-                let matched = self
-                    .match_scan(scan, predicted, step)
-                    .map(|target| self.fuse(&m, predicted, target));
-                if let Some(target) = matched {
+                // The particles spread by the noise of the step they take, except after a
+                // slip: its turn is the matcher's finding, not odometry's, and moves them all
+                // alike (spread by a tenth of 25°, they took seconds to gather again).
+                let mut sd = m.std_devs(&self.params.alpha);
+                if let Some(found) = self.match_scan(scan, predicted, step) {
+                    let target = if found.slipped {
+                        found.pose
+                    } else {
+                        self.fuse(&m, predicted, found.pose)
+                    };
                     m = OdometryMotion::between(self.estimate.pose, target);
+                    if !found.slipped {
+                        sd = m.std_devs(&self.params.alpha);
+                    }
                 }
-                self.apply_motion(&m);
+                self.apply_motion(&m, sd);
                 (Some(predicted), step, beams)
             }
         };
@@ -246,16 +258,27 @@ impl Amcl {
 
     /// Where the scan fits the map best near `predicted` (the estimate moved by the odometry
     /// `step`), when matching is on and the filter knows roughly where it is (a spread-out
-    /// belief has no single prediction to search around).
-    fn match_scan(&mut self, scan: &LaserScan, predicted: Pose2, step: Pose2) -> Option<Pose2> {
+    /// belief has no single prediction to search around). The slip search is for a filter
+    /// that is tracking: while it still converges, a wide turn finds its other hypotheses.
+    fn match_scan(&mut self, scan: &LaserScan, predicted: Pose2, step: Pose2) -> Option<Match> {
         let p = &self.params;
         let cov = &self.estimate.cov;
-        if p.scan_match.beams == 0 || cov[0][0] + cov[1][1] > MATCH_MAX_VAR_M2 {
+        let spread = cov[0][0] + cov[1][1];
+        if p.scan_match.beams == 0 || spread > MATCH_MAX_VAR_M2 {
             return None;
         }
+        let matching = ScanMatchParams {
+            slip_window_yaw_rad: if spread < CALIBRATE_MAX_VAR_M2 {
+                p.scan_match.slip_window_yaw_rad
+            } else {
+                0.0
+            },
+            ..p.scan_match
+        };
         let beams = self.matcher.prepare(
             scan,
             &self.usable,
+            &self.valid,
             p.laser_pose,
             self.field.inv_res(),
             p.scan_match.beams,
@@ -264,7 +287,7 @@ impl Amcl {
             return None;
         }
         self.matcher
-            .best(&self.field, &p.scan_match, predicted, step, p.beam_exponent)
+            .best(&self.field, &matching, predicted, step, p.beam_exponent)
     }
 
     /// The odometry's prediction after step `m` and the matched pose, fused per axis of the
@@ -289,6 +312,7 @@ impl Amcl {
         let p = &self.params;
         let matching = ScanMatchParams {
             beams: ScanMatchParams::default().beams,
+            slip_window_yaw_rad: 0.0,
             ..p.scan_match
         };
         // Every valid return: nothing is judged unmapped.
@@ -297,6 +321,7 @@ impl Amcl {
         let beams = self.matcher.prepare(
             scan,
             &self.usable,
+            &self.valid,
             p.laser_pose,
             self.field.inv_res(),
             matching.beams,
@@ -304,13 +329,15 @@ impl Amcl {
         if beams == 0 {
             return Some(pose);
         }
-        self.matcher.best(
-            &self.field,
-            &matching,
-            pose,
-            Pose2::default(),
-            p.beam_exponent,
-        )
+        self.matcher
+            .best(
+                &self.field,
+                &matching,
+                pose,
+                Pose2::default(),
+                p.beam_exponent,
+            )
+            .map(|found| found.pose)
     }
 
     /// The scale the filter applies to odometry translation.
@@ -404,8 +431,7 @@ impl Amcl {
         )
     }
 
-    fn apply_motion(&mut self, m: &OdometryMotion) {
-        let sd = m.std_devs(&self.params.alpha);
+    fn apply_motion(&mut self, m: &OdometryMotion, sd: [f64; 3]) {
         let n = self.n;
         standard_normals(&mut self.rng, &mut self.normals[..3 * n]);
         for i in 0..n {
@@ -438,6 +464,8 @@ impl Amcl {
                 .filter(|&i| valid(scan.ranges[i]))
                 .map(|i| i as u32),
         );
+        self.valid.clear();
+        self.valid.extend_from_slice(&self.usable);
         // Only a judged scan places every beam; otherwise only the chosen ones are.
         if let Some(at) = judge_from {
             let (sn, cs) = at.theta.sin_cos();
